@@ -1,0 +1,1 @@
+"""The ``omr-rt`` command: one module per subcommand, after cantools' subparsers."""

@@ -1,0 +1,33 @@
+"""``omr-rt check-config FILE``: validate a config without touching the bus."""
+
+from __future__ import annotations
+
+from .. import config as config_mod
+from ..trajectories import check_condition_14, make_trajectory
+
+
+def add_subparser(subparsers) -> None:
+    p = subparsers.add_parser("check-config", help="validate a config file (and the CAN bus budget)")
+    p.add_argument("file", metavar="FILE")
+    p.set_defaults(func=run)
+
+
+def check(config) -> list[str]:
+    """All checks beyond loading; returns lines to print (warnings and facts)."""
+    t = config.trajectory
+    check_condition_14(make_trajectory(t), config.controller, t.duration_s)
+    lines = [f"condition (14) holds for {t.name} over {t.duration_s:g} s"]
+    for extra in CHECKS:
+        lines.extend(extra(config))
+    return lines
+
+
+CHECKS: list = []  # further checks (the CAN budget) register here
+
+
+def run(args) -> int:
+    config = config_mod.load_file(args.file)
+    for line in check(config):
+        print(line)
+    print(f"{args.file}: ok")
+    return 0

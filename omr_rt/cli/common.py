@@ -1,0 +1,45 @@
+"""Arguments and helpers shared by subcommands."""
+
+from __future__ import annotations
+
+import json
+import math
+
+from .. import config as config_mod
+from ..errors import ConfigError
+from ..trajectories import NAMES
+
+
+def positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise ConfigError(f"not a number: {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise ConfigError(f"must be a positive number: {text!r}")
+    return value
+
+
+def add_config_argument(parser) -> None:
+    parser.add_argument("--config", metavar="FILE", help="TOML config (default: config/omr.toml)")
+
+
+def add_run_arguments(parser) -> None:
+    """Options common to simulate and run."""
+    add_config_argument(parser)
+    parser.add_argument("--controller", choices=("bv", "ct"), help="default: [controller] kind")
+    parser.add_argument("--trajectory", choices=NAMES, help="default: [trajectory] name")
+    parser.add_argument("--duration", metavar="S", help="seconds (default: [trajectory] duration_s)")
+    parser.add_argument("--json", action="store_true", help="print one JSON summary object")
+
+
+def parse_duration(args):
+    return None if args.duration is None else positive_float(args.duration)
+
+
+def load_config(args):
+    return config_mod.load(getattr(args, "config", None))
+
+
+def print_json(obj) -> None:
+    print(json.dumps(obj, indent=2, allow_nan=False, default=float))

@@ -1,0 +1,93 @@
+"""Section 4.1 of the paper, reproduced with numbers."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+from mcap.reader import make_reader
+
+from omr_rt import config as config_mod
+from omr_rt.metrics import summarize
+from omr_rt.simulator import setup_from, simulate
+
+
+@pytest.fixture(scope="module")
+def paper_runs():
+    cfg = config_mod.from_dict({}, "<paper>")
+    return {k: summarize(simulate(cfg, setup_from(cfg, controller=k))) for k in ("bv", "ct")}
+
+
+def test_ct_tracks_but_leaves_the_bounds_widely(paper_runs):
+    ct = paper_runs["ct"]
+    assert ct["time_to_converge_s"] < 1.5
+    assert ct["max_abs_velocity"][2] > 1.5  # the paper reports about 1.5 rad/s
+    assert min(ct["max_bound_violation"]) > 0.5
+
+
+def test_bv_keeps_the_bounds_after_a_short_transient(paper_runs):
+    bv = paper_runs["bv"]
+    bounds = [max(-lo, hi) for lo, hi in zip(bv["lower_bounds"], bv["upper_bounds"])]
+    # discrete-time overshoot at a 1 ms step: below 3 % of the bound on every axis
+    for violation, bound in zip(bv["max_bound_violation"], bounds):
+        assert violation <= 0.03 * bound
+    assert bv["time_inside_bounds_s"] <= 0.05
+
+
+def test_bv_converges_more_slowly_than_ct(paper_runs):
+    bv, ct = paper_runs["bv"], paper_runs["ct"]
+    assert bv["time_to_converge_s"] is not None and bv["time_to_converge_s"] < 5.0
+    assert bv["time_to_converge_s"] > 2 * ct["time_to_converge_s"]
+    assert max(bv["final_position_error"]) < 1e-3
+
+
+def test_rk4_and_model_mismatch():
+    cfg = config_mod.from_dict({"plant": {"mass_kg": 14.0}}, "<mismatch>")
+    rec = simulate(cfg, setup_from(cfg, controller="bv", duration=10.0, integrator="rk4"))
+    s = summarize(rec)
+    assert s["time_to_converge_s"] is not None
+    assert max(s["max_bound_violation"]) < 0.03 * 0.3
+
+
+def test_regulation_to_a_constant_pose():
+    cfg = config_mod.from_dict({}, "<paper>")
+    s = summarize(simulate(cfg, setup_from(cfg, "bv", "constant", 10.0)))
+    assert max(s["final_position_error"]) < 1e-4
+
+
+def test_cli_json_log_and_plot(tmp_path):
+    log, plot = tmp_path / "bv.mcap", tmp_path / "bv.png"
+    result = subprocess.run(
+        [sys.executable, "-m", "omr_rt.cli.main", "simulate", "--duration", "2", "--json",
+         "--log", str(log), "--plot", str(plot)],
+        capture_output=True, text=True, check=True)
+    summary = json.loads(result.stdout)
+    assert set(summary) == {
+        "controller", "trajectory", "duration_s", "dt_s", "lower_bounds", "upper_bounds",
+        "max_abs_velocity", "max_bound_violation", "time_inside_bounds_s", "time_to_converge_s",
+        "max_abs_torque", "final_position_error"}
+    assert summary["duration_s"] == 2.0 and summary["dt_s"] == 0.001
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and plot.stat().st_size > 50_000
+    # the log decodes with the mcap library and json alone, as Foxglove would
+    with open(log, "rb") as fh:
+        reader = make_reader(fh)
+        summary_rec = reader.get_summary()
+        schema_encodings = {s.encoding for s in summary_rec.schemas.values()}
+        assert schema_encodings == {"jsonschema"}
+        states = [json.loads(m.data) for _, ch, m in reader.iter_messages(topics=["/omr/state"])]
+        metadata = list(reader.iter_metadata())
+    assert len(states) == 2001
+    assert states[0]["t"] == 0.0 and states[-1]["t"] == pytest.approx(2.0)
+    assert set(states[5]) == {"t", "q", "qdot", "q_d", "qdot_d", "tau", "tau_ct", "tau_lv", "f", "a"}
+    assert max(abs(v) for v in states[-1]["qdot"]) <= 0.3 * 1.03
+    assert metadata[0].name == "omr_rt.config"
+    assert summary_rec.statistics.chunk_count >= 2  # a chunk per second of log time
+
+
+def test_cli_compare_prints_both(tmp_path):
+    result = subprocess.run(
+        [sys.executable, "-m", "omr_rt.cli.main", "simulate", "--compare", "--duration", "3", "--json"],
+        capture_output=True, text=True, check=True)
+    runs = json.loads(result.stdout)
+    assert [r["controller"] for r in runs] == ["bv", "ct"]
+    assert runs[1]["max_bound_violation"][2] > runs[0]["max_bound_violation"][2]
