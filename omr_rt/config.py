@@ -150,12 +150,48 @@ class PlantOverrides:
 
 
 @dataclass(frozen=True)
+class CanConfig:
+    """The bus and the motor boards on it (ODrive CANSimple).
+
+    ``interface``/``channel`` are python-can's: "socketcan"/"vcan0" on a robot,
+    "localcan"/<name> where the kernel has no SocketCAN, or any other
+    python-can interface. ``node_ids`` are the boards of wheels 1, 2, 3.
+    ``gear_ratio`` is motor turns per wheel turn (1: direct drive).
+    """
+
+    interface: str = "localcan"
+    channel: str = "omr"
+    bitrate: int = 1_000_000
+    node_ids: tuple[int, int, int] = (0, 1, 2)
+    gear_ratio: float = 1.0
+    torque_frame_bytes: int = 4  # Set_Input_Torque payload sent: 4 (f32) or 8 (zero padded)
+
+
+@dataclass(frozen=True)
+class FirmwareSimConfig:
+    """The simulated motor boards (``firmware-sim``). Periods in s; 0 turns a message off."""
+
+    encoder_period_s: float = 0.001
+    heartbeat_period_s: float = 0.1
+    watchdog_timeout_s: float = 0.1  # 0: watchdog off
+    torque_limit_nm: float = 20.0  # at the motor, as ODrive's axis torque limit
+    plant_step_s: float = 0.001  # internal integration step, <= encoder_period_s
+    lockstep_step_s: float = 0.001  # simulated time per full set of torque commands
+    encoder_cpr: int = 0  # counts per motor revolution; 0: no quantisation
+    velocity_noise_rev_s: float = 0.0  # std dev of velocity estimate noise
+    viscous_friction_nm_s_per_rad: float = 0.0  # at the wheel
+    seed: int = 1
+
+
+@dataclass(frozen=True)
 class Config:
     robot: RobotConfig = field(default_factory=RobotConfig)
     plant: PlantOverrides = field(default_factory=PlantOverrides)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
+    can: CanConfig = field(default_factory=CanConfig)
+    firmware_sim: FirmwareSimConfig = field(default_factory=FirmwareSimConfig)
     source: str = "<defaults>"
 
     def plant_robot(self) -> RobotConfig:
@@ -171,12 +207,6 @@ class Config:
 
 # TOML keys that are Python keywords are spelled without the underscore.
 _KEY_ALIASES = {"lambda": "lambda_"}
-_SECTION_TYPES: dict[str, type] = {}
-
-
-def register_section(name: str, cls: type) -> None:
-    """Let a subsystem (CAN, daemon, logging) add a top-level section."""
-    _SECTION_TYPES[name] = cls
 
 
 def _convert(where: str, hint, value):
@@ -236,36 +266,15 @@ def _build(where: str, cls: type, table: dict):
 def from_dict(data: dict, source: str = "<dict>") -> Config:
     """Build and validate a :class:`Config` from parsed TOML (pure)."""
     known = {f.name for f in dataclasses.fields(Config) if f.name != "source"}
-    core = {}
-    extra = {}
-    for key, value in data.items():
-        if key in known:
-            core[key] = value
-        elif key in _SECTION_TYPES:
-            extra[key] = value
-        else:
-            allowed = ", ".join(sorted(known | set(_SECTION_TYPES)))
-            raise ConfigError(f"{source}: unknown section [{key}] (known: {allowed})")
+    for key in data:
+        if key not in known:
+            raise ConfigError(f"{source}: unknown section [{key}] (known: {', '.join(sorted(known))})")
     try:
-        config = _build("", Config, core)
-        config = dataclasses.replace(config, source=source)
-        sections = {name: _build(name, cls, extra.get(name, {})) for name, cls in _SECTION_TYPES.items()}
-        object.__setattr__(config, "_sections", sections)
+        config = dataclasses.replace(_build("", Config, data), source=source)
         validate(config)
     except ConfigError as exc:
         raise ConfigError(f"{source}: {exc}") from None
     return config
-
-
-def section(config: Config, name: str):
-    """A registered section of ``config`` (defaults if the file had none)."""
-    sections = getattr(config, "_sections", None)
-    if sections is None:
-        sections = {n: c() for n, c in _SECTION_TYPES.items()}
-        object.__setattr__(config, "_sections", sections)
-    if name not in sections:
-        sections[name] = _SECTION_TYPES[name]()
-    return sections[name]
 
 
 def load_string(text: str, source: str = "<string>") -> Config:
@@ -368,7 +377,28 @@ def validate(config: Config) -> None:
         raise ConfigError(f"[simulation] dt_s must be in (0, 0.1] s, got {s.dt_s}")
     if s.integrator not in ("euler", "rk4"):
         raise ConfigError(f"[simulation] integrator must be 'euler' or 'rk4', got {s.integrator!r}")
-    for name, sec in getattr(config, "_sections", {}).items():
-        check = getattr(sec, "validate", None)
-        if check is not None:
-            check(config)
+    _validate_can(config)
+
+
+def _validate_can(config: Config) -> None:
+    c = config.can
+    if len(set(c.node_ids)) != 3 or not all(0 <= n <= 0x3F for n in c.node_ids):
+        raise ConfigError(f"[can] node_ids must be three different ids in 0..63, got {list(c.node_ids)}")
+    if not c.gear_ratio > 0:
+        raise ConfigError(f"[can] gear_ratio must be > 0, got {c.gear_ratio}")
+    if not 10_000 <= c.bitrate <= 1_000_000:
+        raise ConfigError(f"[can] bitrate must be in 10000..1000000 bit/s (classical CAN), got {c.bitrate}")
+    if c.torque_frame_bytes not in (4, 8):
+        raise ConfigError(f"[can] torque_frame_bytes must be 4 or 8, got {c.torque_frame_bytes}")
+    f = config.firmware_sim
+    for key in ("encoder_period_s", "heartbeat_period_s", "watchdog_timeout_s", "velocity_noise_rev_s",
+                "viscous_friction_nm_s_per_rad"):
+        if getattr(f, key) < 0:
+            raise ConfigError(f"[firmware_sim] {key} must be >= 0, got {getattr(f, key)}")
+    for key in ("torque_limit_nm", "plant_step_s", "lockstep_step_s"):
+        if not getattr(f, key) > 0:
+            raise ConfigError(f"[firmware_sim] {key} must be > 0, got {getattr(f, key)}")
+    if f.encoder_period_s and f.plant_step_s > f.encoder_period_s + 1e-12:
+        raise ConfigError("[firmware_sim] plant_step_s must not exceed encoder_period_s")
+    if f.encoder_cpr < 0:
+        raise ConfigError(f"[firmware_sim] encoder_cpr must be >= 0, got {f.encoder_cpr}")

@@ -1,0 +1,138 @@
+"""The motor-board simulator's loop: bus I/O around :mod:`board` and :mod:`plant`.
+
+Real time: a 1 ms firmware tick on the monotonic clock. Each tick drains the
+received frames, runs the watchdogs, advances the plant by the wall time that
+passed, and sends the cyclic messages that are due (encoder estimates and
+heartbeats at their configured periods, once per tick at most, never a burst).
+
+Lockstep: simulated time advances by ``lockstep_step_s`` each time every node
+has received a Set_Input_Torque since the last step; then each node sends its
+encoder estimate. Heartbeats follow simulated time, and a node whose state
+changes sends one at once (the host waits for them while simulated time
+stands still). No wall clock enters, so two runs give the same bytes.
+"""
+
+from __future__ import annotations
+
+import time
+
+import can
+
+from omr_rt import cansimple as cs
+from omr_rt.config import Config
+from omr_rt.model import RobotModel
+from omr_rt.rt import set_timer_slack, sleep_until
+
+from .board import Boards
+from .plant import Plant
+
+FIRMWARE_TICK_S = 0.001
+
+
+class Simulator:
+    def __init__(self, config: Config, bus: can.BusABC):
+        self.config = config
+        self.bus = bus
+        sim = config.firmware_sim
+        self.node_ids = tuple(config.can.node_ids)
+        self.boards = Boards.create(self.node_ids, sim.torque_limit_nm, sim.watchdog_timeout_s)
+        units = cs.WheelUnits(config.can.gear_ratio)
+        self.plant = Plant(RobotModel.from_config(config.plant_robot()), units, sim,
+                           config.simulation.initial_pose, config.simulation.initial_velocity)
+        self.send_errors = 0
+        self.stopping = False
+
+    # -- frames ------------------------------------------------------------------
+
+    def send(self, node: int, message) -> None:
+        if message == "encoder":
+            message = cs.EncoderEstimates(*self.plant.encoder_estimate(self.node_ids.index(node)))
+        frame_id, data = cs.encode(node, message)
+        try:
+            self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+            self.boards.counters.frames_out += 1
+        except can.CanError:
+            self.send_errors += 1
+
+    def receive(self, msg: can.Message, now: float) -> None:
+        for node, answer in self.boards.handle(msg.arbitration_id | (0x800 if msg.is_extended_id else 0),
+                                               bytes(msg.data), msg.is_remote_frame, msg.is_error_frame, now):
+            self.send(node, answer)
+
+    def send_heartbeats(self, nodes) -> None:
+        for node in nodes:
+            self.send(node, self.boards.axes[node].heartbeat())
+
+    def send_encoders(self) -> None:
+        for node in self.node_ids:
+            self.send(node, "encoder")
+
+    # -- loops -------------------------------------------------------------------
+
+    def run_realtime(self, duration_s: float | None = None) -> None:
+        set_timer_slack(1000)
+        sim = self.config.firmware_sim
+        enc_ticks = max(1, round(sim.encoder_period_s / FIRMWARE_TICK_S)) if sim.encoder_period_s else 0
+        hb_ticks = max(1, round(sim.heartbeat_period_s / FIRMWARE_TICK_S)) if sim.heartbeat_period_s else 0
+        start = time.monotonic()
+        tick = 0
+        self.send_heartbeats(self.node_ids)
+        while not self.stopping:
+            now = time.monotonic() - start
+            if duration_s is not None and now >= duration_s:
+                break
+            while True:
+                msg = self.bus.recv(0.0)
+                if msg is None:
+                    break
+                self.receive(msg, now)
+            self.boards.run_watchdogs(now)
+            due = int(now / FIRMWARE_TICK_S)  # firmware ticks that wall time has reached
+            if due > tick:
+                self.plant.advance(self.boards.motor_torques(), (due - tick) * FIRMWARE_TICK_S)
+                crossed = range(tick + 1, due + 1)
+                if enc_ticks and any(k % enc_ticks == 0 for k in crossed):
+                    self.send_encoders()
+                if hb_ticks and any(k % hb_ticks == 0 for k in crossed):
+                    self.send_heartbeats(self.node_ids)
+                tick = due
+            sleep_until(start + (tick + 1) * FIRMWARE_TICK_S)
+
+    def run_lockstep(self, duration_s: float | None = None) -> None:
+        sim = self.config.firmware_sim
+        step = sim.lockstep_step_s
+        hb_steps = max(1, round(sim.heartbeat_period_s / step)) if sim.heartbeat_period_s else 0
+        steps = 0
+        boards = self.boards
+        self.send_heartbeats(self.node_ids)
+        while not self.stopping:
+            now = steps * step
+            if duration_s is not None and now >= duration_s:
+                break
+            msg = self.bus.recv(0.1)
+            if msg is None:
+                continue
+            self.receive(msg, now)
+            if boards.state_changed:
+                changed = sorted(boards.state_changed)
+                boards.state_changed.clear()
+                self.send_heartbeats(changed)
+            if len(boards.torque_seen) == len(self.node_ids):
+                boards.torque_seen.clear()
+                self.plant.advance(boards.motor_torques(), step)
+                steps += 1
+                fired = boards.run_watchdogs(steps * step)
+                boards.state_changed.difference_update(fired)
+                self.send_encoders()
+                if fired or (hb_steps and steps % hb_steps == 0):
+                    self.send_heartbeats(self.node_ids)
+
+    def summary(self) -> dict:
+        return {
+            **self.boards.counters.as_dict(),
+            "send_errors": self.send_errors,
+            "simulated_s": round(self.plant.time_s, 6),
+            "pose": [round(v, 6) for v in self.plant.q],
+            "axis_states": {str(n): a.state for n, a in self.boards.axes.items()},
+            "axis_errors": {str(n): a.errors for n, a in self.boards.axes.items()},
+        }

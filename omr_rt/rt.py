@@ -1,0 +1,84 @@
+"""Real-time set-up and absolute-deadline sleeping for Linux loops.
+
+Each set-up step is tried where the system allows it and reported as a warning
+where it does not (no root, no CAP_SYS_NICE, not Linux). Figures measured on
+the project's machines are in the README's timing section.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import gc
+import os
+import time
+
+PR_SET_TIMERSLACK = 29
+MCL_CURRENT, MCL_FUTURE = 1, 2
+_libc = None
+
+
+def libc():
+    global _libc
+    if _libc is None:
+        _libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+    return _libc
+
+
+def set_timer_slack(ns: int) -> str | None:
+    """prctl(PR_SET_TIMERSLACK): sleeps end within ``ns`` of their deadline (default 50 us)."""
+    try:
+        if libc().prctl(PR_SET_TIMERSLACK, ctypes.c_ulong(ns), 0, 0, 0) != 0:
+            return f"timer slack not set: {os.strerror(ctypes.get_errno())}"
+    except (OSError, AttributeError) as exc:
+        return f"timer slack not set: {exc}"
+    return None
+
+
+def set_fifo(priority: int) -> str | None:
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:
+        return f"SCHED_FIFO {priority} not available ({exc.strerror if isinstance(exc, OSError) else exc}); running SCHED_OTHER"
+    return None
+
+
+def set_affinity(cpus) -> str | None:
+    try:
+        os.sched_setaffinity(0, set(cpus))
+    except (OSError, AttributeError, ValueError) as exc:
+        return f"CPU affinity {sorted(cpus)} not set: {exc}"
+    return None
+
+
+def lock_memory() -> str | None:
+    try:
+        if libc().mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
+            return f"mlockall failed: {os.strerror(ctypes.get_errno())}"
+    except (OSError, AttributeError) as exc:
+        return f"mlockall failed: {exc}"
+    return None
+
+
+def freeze_garbage_collection() -> None:
+    """Move everything allocated so far out of the collector's sight and stop
+    automatic collections: a full collection can pause a loop for milliseconds.
+    The loop calls :func:`gc.collect` itself where it can afford to (never in a tick)."""
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+
+
+def sleep_until(deadline: float, spin_s: float = 0.0) -> None:
+    """Sleep until time.monotonic() >= deadline; spin the last ``spin_s`` seconds.
+
+    Spinning trades CPU for lateness: with SCHED_FIFO, sleeping to 300 us before
+    the deadline and spinning gave a p99 of about 75 us here, against about
+    500 us for sleeping alone.
+    """
+    remaining = deadline - time.monotonic() - spin_s
+    if remaining > 0:
+        time.sleep(remaining)
+    if spin_s > 0:
+        while time.monotonic() < deadline:
+            pass
