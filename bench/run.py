@@ -91,6 +91,173 @@ def simulator():
              "same loop with numpy matrices", "<= 0.5")]
 
 
+ROOT = Path(__file__).resolve().parent.parent
+PEER = str(ROOT / "bench" / "can_peer.py")
+
+
+def _private_localcan():
+    import os
+    import tempfile
+
+    os.environ["OMR_LOCALCAN_DIR"] = tempfile.mkdtemp(prefix="omr-bench-")
+
+
+def _peer(*args):
+    import subprocess
+
+    proc = subprocess.Popen([sys.executable, PEER, *map(str, args)], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "ready"
+    return proc
+
+
+def _round_trips(bus, count: int) -> float:
+    import can
+
+    samples = []
+    for k in range(count):
+        start = time.perf_counter()
+        bus.send(can.Message(arbitration_id=0x100, data=k.to_bytes(4, "little"), is_extended_id=False))
+        reply = bus.recv(2.0)
+        samples.append(time.perf_counter() - start)
+        assert reply is not None and reply.arbitration_id == 0x101
+    return statistics.median(samples) * 1e6
+
+
+@section
+def localcan():
+    import threading
+
+    import can
+
+    _private_localcan()
+
+    def localcan_rtt(busy_us):
+        echo = _peer("rtt", "echo", busy_us)
+        with can.Bus(interface="localcan", channel="rtt", busy_poll_us=busy_us) as bus:
+            value = median_of(lambda: _round_trips(bus, 1000), 5)
+            bus.send(can.Message(arbitration_id=0x7FF, data=b"", is_extended_id=False))
+        echo.wait(10)
+        return value
+
+    def unix_floor():
+        """Bare Unix datagram echo between two processes: the kernel's wake-up floor."""
+        import os
+        import socket
+        import tempfile
+
+        folder = tempfile.mkdtemp()
+        a, b = (socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) for _ in range(2))
+        a.bind(f"{folder}/a"), b.bind(f"{folder}/b")
+        pid = os.fork()
+        if pid == 0:
+            while (data := b.recv(64)) != b"q":
+                b.sendto(data, f"{folder}/a")
+            os._exit(0)
+        samples = []
+        for _ in range(3000):
+            start = time.perf_counter()
+            a.sendto(b"x" * 26, f"{folder}/b")
+            a.recv(64)
+            samples.append(time.perf_counter() - start)
+        a.sendto(b"q", f"{folder}/b")
+        os.waitpid(pid, 0)
+        a.close(), b.close()
+        return statistics.median(samples) * 1e6
+
+    ours = localcan_rtt(0.0)
+    busy = localcan_rtt(200.0)
+
+    def virtual_rtt():
+        a = can.Bus(interface="virtual", channel="bench-rtt")
+        b = can.Bus(interface="virtual", channel="bench-rtt")
+
+        def serve():
+            while (msg := b.recv(2.0)) is not None and msg.arbitration_id != 0x7FF:
+                b.send(can.Message(arbitration_id=msg.arbitration_id + 1, data=msg.data, is_extended_id=False))
+
+        thread = threading.Thread(target=serve)
+        thread.start()
+        value = _round_trips(a, 1000)
+        a.send(can.Message(arbitration_id=0x7FF, data=b"", is_extended_id=False))
+        thread.join()
+        a.shutdown(), b.shutdown()
+        return value
+
+    baseline = median_of(virtual_rtt, 5)
+    floor = median_of(unix_floor, 3)
+    return [("localcan round trip, 2 processes [us]", ours, baseline,
+             "python-can virtual, 2 threads", ">= 5x lower"),
+            ("  same, busy_poll_us=200 [us]", busy, baseline, "python-can virtual, 2 threads", ">= 5x lower"),
+            ("  bare Unix datagram echo, 2 processes [us]", floor, baseline, "python-can virtual, 2 threads",
+             "(the floor)")]
+
+
+@section
+def localcan_load():
+    import json
+
+    import numpy as np
+
+    _private_localcan()
+    rate, seconds = 10_000 / 3, 10.0
+    peers = [_peer("load", "stream", rate, seconds, ident) for ident in (0x10, 0x20, 0x30)]
+    for p in peers:
+        p.stdin.write("\n")
+        p.stdin.flush()
+    results = [json.loads(p.communicate(timeout=60)[0].strip().splitlines()[-1]) for p in peers]
+    sent = sum(r["sent"] for r in results)
+    expected = sum(sent - r["sent"] for r in results)  # everyone receives everyone else's
+    received = sum(sum(r["received"].values()) for r in results)
+    latencies = np.concatenate([r["latencies_us"] for r in results])
+    return [
+        ("3 processes, 10k frames/s, 10 s: frames lost", expected - received, None, "-", "0"),
+        ("  one-way latency p50 [us]", float(np.percentile(latencies, 50)), None, "-", "-"),
+        ("  one-way latency p99 [us]", float(np.percentile(latencies, 99)), None, "-", "-"),
+    ]
+
+
+@section
+def firmware_sim_cpu():
+    import os
+    import resource
+    import subprocess
+
+    import can
+
+    from omr_rt import cansimple as cs
+
+    _private_localcan()
+    seconds = 5.0
+
+    def run(with_host: bool) -> float:
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        proc = subprocess.Popen([sys.executable, "-m", "firmware_sim", "--interface", "localcan",
+                                 "--channel", "cpu"], cwd=ROOT, stdout=subprocess.DEVNULL)
+        with can.Bus(interface="localcan", channel="cpu") as host:
+            time.sleep(1.0)  # start-up, not counted below
+            start_cpu = None
+            start = time.monotonic()
+            k = 0
+            while time.monotonic() - start < seconds:
+                if with_host:
+                    for node in (0, 1, 2):
+                        frame_id, data = cs.encode(node, cs.SetInputTorque(0.0))
+                        host.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+                k += 1
+                while host.recv(0) is not None:
+                    pass
+                time.sleep(max(0.0, start + k * 0.001 - time.monotonic()))
+            proc.send_signal(15)
+            proc.wait(10)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        return 100.0 * cpu / (seconds + 1.0)  # includes start-up: an upper bound
+
+    return [("firmware-sim CPU at 1 kHz, host sending torques [% of a core]", run(True), run(False),
+             "same, no host traffic", "-")]
+
+
 def main(names) -> int:
     rows = []
     for name in names or SECTIONS:

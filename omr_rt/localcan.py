@@ -22,6 +22,8 @@ How it behaves like a bus
   member's lock; a sender that finds a socket file nobody listens on removes it.
 - Timestamps are set on reception (``time.time()``); ``receive_own_messages``
   echoes a member's own frames, in bus order.
+- ``busy_poll_us`` (default 0) spins that long before a receive blocks: lower
+  latency for a burnt core, as SocketCAN's busy polling.
 """
 
 from __future__ import annotations
@@ -75,7 +77,7 @@ class LocalCanBus(BusABC):
     """A python-can bus over Unix sockets; see the module docstring."""
 
     def __init__(self, channel: str = "omr", can_filters=None, receive_own_messages: bool = False,
-                 **kwargs):
+                 busy_poll_us: float = 0.0, **kwargs):
         self.channel = str(channel)
         self.channel_info = f"localcan:{self.channel}"
         self.receive_own_messages = receive_own_messages
@@ -96,14 +98,19 @@ class LocalCanBus(BusABC):
         self._listen.setblocking(False)
         self._out: dict[str, socket.socket] = {}  # peers we send to, by file name
         self._lost: dict[str, int] = {}  # frames a peer lost, not yet reported to it
-        self._in: list[socket.socket] = []  # peers that send to us
+        self._in: dict[int, socket.socket] = {}  # peers that send to us, by fd
         self._dir_mtime = -1
         self._heap: list = []  # (seq, Message) read but not yet handed out
         self._safe_upto = -1  # frames with seq <= this are in order and may be handed out
         self._max_read = -1  # highest seq read so far
         self._recv_lock = threading.Lock()
         self._send_lock = threading.Lock()
-        self._poller = None
+        self._listen_fd = self._listen.fileno()
+        self._poller = select.epoll()
+        self._poller.register(self._listen_fd, select.EPOLLIN)
+        self._waiter = select.poll()  # one fd that is readable when any connection is
+        self._waiter.register(self._poller.fileno(), select.POLLIN)
+        self._busy_poll_s = float(busy_poll_us) * 1e-6
         super().__init__(channel=channel, can_filters=can_filters, **kwargs)
 
     # -- sending -----------------------------------------------------------------
@@ -177,23 +184,32 @@ class LocalCanBus(BusABC):
 
     # -- receiving -----------------------------------------------------------------
 
-    def _accept(self) -> None:
+    def _accept(self) -> list[int]:
+        accepted = []
         while True:
             try:
                 conn, _ = self._listen.accept()
             except BlockingIOError:
-                return
+                return accepted
             conn.setblocking(False)
-            self._in.append(conn)
-            self._poller = None
+            self._in[conn.fileno()] = conn
+            self._poller.register(conn, select.EPOLLIN)
+            accepted.append(conn.fileno())
 
-    def _drain(self) -> int:
-        """Read everything queued on every connection; returns the highest seq held before."""
-        before = self._max_read
-        self._accept()
+    def _drain(self, timeout_s: float) -> bool:
+        """Read every queued frame from the connections that are readable; True if any was."""
+        ready = self._poller.poll(timeout_s)
+        if not ready:
+            return False
         now = time.time()
-        closed = []
-        for conn in self._in:
+        heap, push, unpack, listen_fd = self._heap, heapq.heappush, RECORD.unpack, self._listen_fd
+        fds = [fd for fd, _ in ready if fd != listen_fd]
+        if len(fds) < len(ready):
+            fds += self._accept()  # a pass is complete only if it reads new peers too
+        for fd in fds:
+            conn = self._in.get(fd)
+            if conn is None:
+                continue
             while True:
                 try:
                     raw = conn.recv(64)
@@ -201,52 +217,52 @@ class LocalCanBus(BusABC):
                     break
                 except OSError:
                     raw = b""
-                if not raw:
-                    closed.append(conn)
+                if not raw:  # the peer left
+                    self._poller.unregister(fd)
+                    del self._in[fd]
+                    conn.close()
                     break
-                seq, lost, arbitration_id, flags, dlc, data = RECORD.unpack(raw)
+                seq, lost, arbitration_id, flags, dlc, data = unpack(raw)
                 self.frames_dropped += lost
                 is_rtr = bool(flags & FLAG_RTR)
-                msg = Message(timestamp=now, arbitration_id=arbitration_id,
-                              is_extended_id=bool(flags & FLAG_EXTENDED), is_remote_frame=is_rtr,
-                              is_error_frame=bool(flags & FLAG_ERROR), dlc=dlc,
-                              data=b"" if is_rtr else data[:dlc], channel=self.channel, is_rx=True)
-                heapq.heappush(self._heap, (seq, msg))
+                push(heap, (seq, Message(timestamp=now, arbitration_id=arbitration_id,
+                                         is_extended_id=bool(flags & FLAG_EXTENDED), is_remote_frame=is_rtr,
+                                         is_error_frame=bool(flags & FLAG_ERROR), dlc=dlc,
+                                         data=b"" if is_rtr else data[:dlc], channel=self.channel,
+                                         is_rx=True)))
                 if seq > self._max_read:
                     self._max_read = seq
-        for conn in closed:
-            self._in.remove(conn)
-            conn.close()
-            self._poller = None
-        return before
-
-    def _wait(self, timeout) -> None:
-        if self._poller is None:
-            self._poller = select.poll()
-            self._poller.register(self._listen, select.POLLIN)
-            for conn in self._in:
-                self._poller.register(conn, select.POLLIN)
-        self._poller.poll(None if timeout is None else max(0.0, timeout) * 1000.0)
+        return True
 
     def _recv_internal(self, timeout):
         deadline = None if timeout is None else time.monotonic() + timeout
+        heap = self._heap
         with self._recv_lock:
             while True:
-                if self._heap and self._heap[0][0] <= self._safe_upto:
-                    return heapq.heappop(self._heap)[1], False
-                # A frame read before a complete drain pass is in order after it: every
-                # frame numbered lower was queued before it, so that pass has read it.
-                self._safe_upto = max(self._safe_upto, self._drain())
-                if self._heap and self._heap[0][0] <= self._safe_upto:
+                if heap and heap[0][0] <= self._safe_upto:
+                    return heapq.heappop(heap)[1], False
+                # Frames read before a complete drain pass are in order after it: any frame
+                # numbered lower was queued before them, so that pass has read it.
+                before = self._max_read
+                self._drain(0)
+                self._safe_upto = before
+                if heap:
                     continue
-                if self._heap:
-                    continue  # frames are held: one more pass makes them safe
                 remaining = None if deadline is None else deadline - time.monotonic()
                 if remaining is not None and remaining <= 0:
                     return None, False
+                if self._busy_poll_s:
+                    spin_end = time.monotonic() + min(self._busy_poll_s, remaining or self._busy_poll_s)
+                    while time.monotonic() < spin_end and not self._drain(0):
+                        pass
+                    if heap:
+                        continue
+                    remaining = None if deadline is None else deadline - time.monotonic()
+                    if remaining is not None and remaining <= 0:
+                        return None, False
                 self._recv_lock.release()
-                try:
-                    self._wait(remaining)
+                try:  # wait without holding the lock, so that send() may echo meanwhile
+                    self._waiter.poll(None if remaining is None else remaining * 1000.0)
                 finally:
                     self._recv_lock.acquire()
 
@@ -260,8 +276,9 @@ class LocalCanBus(BusABC):
             os.unlink(self._dir / self._name)
         except FileNotFoundError:
             pass
-        for conn in list(self._out.values()) + self._in + [self._listen]:
+        for conn in list(self._out.values()) + list(self._in.values()) + [self._listen]:
             conn.close()
+        self._poller.close()
         self._out.clear()
         self._in.clear()
         self._seq.close()
