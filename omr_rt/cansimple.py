@@ -76,6 +76,8 @@ _F32 = struct.Struct("<f")
 _F32F32 = struct.Struct("<ff")
 _U8 = struct.Struct("<B")
 _HEARTBEAT = struct.Struct("<IBBB")
+ENCODER_LAYOUT = _F32F32  # Get_Encoder_Estimates: pos, vel (for the host's hot path)
+TORQUE_LAYOUT = _F32  # Set_Input_Torque
 
 
 @dataclass(frozen=True)

@@ -184,6 +184,37 @@ class FirmwareSimConfig:
 
 
 @dataclass(frozen=True)
+class DaemonConfig:
+    """The control loop (``omr-rt run``). Times in s; torque at the wheel in N m."""
+
+    rate_hz: float = 1000.0
+    max_encoder_age_s: float = 0.02  # FAULT when an axis's newest estimate is older
+    heartbeat_timeout_s: float = 0.3  # FAULT when an axis's heartbeat is older
+    startup_timeout_s: float = 5.0  # wait this long for every board's heartbeat
+    arming_timeout_s: float = 2.0  # and this long for closed loop
+    lockstep_timeout_s: float = 2.0  # lockstep: wait this long for a tick's estimates
+    torque_limit_nm: float = 15.0  # commands are clamped to +-this
+    sched_fifo_priority: int = 0  # 1-99 asks for SCHED_FIFO; 0 leaves SCHED_OTHER
+    cpu_affinity: list[int] = field(default_factory=list)  # e.g. [1]; empty: any CPU
+    lock_memory: bool = False  # mlockall
+    timer_slack_ns: int = 1000
+    spin_s: float = 0.0  # sleep to this long before each deadline, then spin
+    freeze_gc: bool = True  # no garbage collection inside the running loop
+    status_interval_s: float = 5.0  # systemd STATUS= updates
+
+
+@dataclass(frozen=True)
+class LoggingConfig:
+    """MCAP logging of all traffic, off the real-time path."""
+
+    enabled: bool = True
+    folder: str = "logs"
+    chunk_interval_s: float = 1.0  # a crash loses at most about this much
+    rotate_bytes: int = 0  # start a new file past this size; 0: never
+    rotate_s: float = 0.0  # start a new file after this long; 0: never
+
+
+@dataclass(frozen=True)
 class Config:
     robot: RobotConfig = field(default_factory=RobotConfig)
     plant: PlantOverrides = field(default_factory=PlantOverrides)
@@ -192,7 +223,10 @@ class Config:
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
     can: CanConfig = field(default_factory=CanConfig)
     firmware_sim: FirmwareSimConfig = field(default_factory=FirmwareSimConfig)
+    daemon: DaemonConfig = field(default_factory=DaemonConfig)
+    logging: LoggingConfig = field(default_factory=LoggingConfig)
     source: str = "<defaults>"
+    text: str = ""  # the TOML it was loaded from, for the log
 
     def plant_robot(self) -> RobotConfig:
         """The robot the plant simulates: [robot] with [plant] overrides."""
@@ -252,7 +286,7 @@ def _convert(where: str, hint, value):
 
 def _build(where: str, cls: type, table: dict):
     hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls) if f.name != "source"}
+    names = {f.name for f in dataclasses.fields(cls) if f.name not in ("source", "text")}
     kwargs = {}
     for key, value in table.items():
         name = _KEY_ALIASES.get(key, key)
@@ -265,7 +299,7 @@ def _build(where: str, cls: type, table: dict):
 
 def from_dict(data: dict, source: str = "<dict>") -> Config:
     """Build and validate a :class:`Config` from parsed TOML (pure)."""
-    known = {f.name for f in dataclasses.fields(Config) if f.name != "source"}
+    known = {f.name for f in dataclasses.fields(Config) if f.name not in ("source", "text")}
     for key in data:
         if key not in known:
             raise ConfigError(f"{source}: unknown section [{key}] (known: {', '.join(sorted(known))})")
@@ -282,7 +316,7 @@ def load_string(text: str, source: str = "<string>") -> Config:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{source}: not valid TOML: {exc}") from exc
-    return from_dict(data, source)
+    return dataclasses.replace(from_dict(data, source), text=text)
 
 
 def load_file(path: str | Path) -> Config:
@@ -402,3 +436,21 @@ def _validate_can(config: Config) -> None:
         raise ConfigError("[firmware_sim] plant_step_s must not exceed encoder_period_s")
     if f.encoder_cpr < 0:
         raise ConfigError(f"[firmware_sim] encoder_cpr must be >= 0, got {f.encoder_cpr}")
+    d = config.daemon
+    if not 1.0 <= d.rate_hz <= 10_000.0:
+        raise ConfigError(f"[daemon] rate_hz must be in 1..10000, got {d.rate_hz}")
+    for key in ("max_encoder_age_s", "heartbeat_timeout_s", "startup_timeout_s", "arming_timeout_s",
+                "lockstep_timeout_s", "torque_limit_nm", "status_interval_s"):
+        if not getattr(d, key) > 0:
+            raise ConfigError(f"[daemon] {key} must be > 0, got {getattr(d, key)}")
+    if not 0 <= d.sched_fifo_priority <= 99:
+        raise ConfigError(f"[daemon] sched_fifo_priority must be 0 (off) or 1..99, got {d.sched_fifo_priority}")
+    if d.spin_s < 0 or d.spin_s >= 1.0 / d.rate_hz:
+        raise ConfigError(f"[daemon] spin_s must be >= 0 and below one period, got {d.spin_s}")
+    if d.timer_slack_ns < 1:
+        raise ConfigError(f"[daemon] timer_slack_ns must be >= 1, got {d.timer_slack_ns}")
+    if d.max_encoder_age_s < 1.0 / d.rate_hz:
+        raise ConfigError("[daemon] max_encoder_age_s must be at least one period")
+    lg = config.logging
+    if not lg.chunk_interval_s > 0 or lg.rotate_bytes < 0 or lg.rotate_s < 0:
+        raise ConfigError("[logging] chunk_interval_s must be > 0; rotate_bytes and rotate_s >= 0")

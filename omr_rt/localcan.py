@@ -144,43 +144,58 @@ class LocalCanBus(BusABC):
             self._lost[name] = 0
 
     def send(self, msg: Message, timeout=None) -> None:
-        if msg.is_fd or len(msg.data) > 8:
-            raise can.CanOperationError("localcan carries classical CAN frames (at most 8 data bytes)")
-        flags = (FLAG_EXTENDED if msg.is_extended_id else 0) | (FLAG_RTR if msg.is_remote_frame else 0) \
-            | (FLAG_ERROR if msg.is_error_frame else 0)
-        data = bytes(msg.data)
-        dlc = msg.dlc if msg.is_remote_frame else len(data)
+        self.send_batch((msg,))
+
+    def send_batch(self, messages) -> None:
+        """Send frames back to back, in order, under one hold of the bus lock.
+
+        Not part of python-can's BusABC; the hardware layer uses it where a bus has it.
+        """
+        records = []
+        for msg in messages:
+            if msg.is_fd or len(msg.data) > 8:
+                raise can.CanOperationError("localcan carries classical CAN frames (at most 8 data bytes)")
+            flags = (FLAG_EXTENDED if msg.is_extended_id else 0) | (FLAG_RTR if msg.is_remote_frame else 0) \
+                | (FLAG_ERROR if msg.is_error_frame else 0)
+            data = bytes(msg.data)
+            records.append((msg, flags, msg.dlc if msg.is_remote_frame else len(data), data))
         with self._send_lock:
             fcntl.flock(self._lock_fd, fcntl.LOCK_EX)
             try:
-                seq = int.from_bytes(self._seq[:8], "little")
-                self._seq[:8] = (seq + 1).to_bytes(8, "little")
+                first = int.from_bytes(self._seq[:8], "little")
+                self._seq[:8] = (first + len(records)).to_bytes(8, "little")
                 self._refresh_peers()
-                record = RECORD.pack(seq, 0, msg.arbitration_id, flags, dlc, data)
-                broken = []
-                for name, conn in self._out.items():
-                    lost = self._lost[name]
-                    try:
-                        conn.send(record if not lost else RECORD.pack(seq, lost, msg.arbitration_id,
-                                                                      flags, dlc, data))
-                        self._lost[name] = 0
-                    except BlockingIOError:
-                        self._lost[name] = lost + 1
-                    except OSError:
-                        broken.append(name)  # the peer left or died
-                for name in broken:
-                    self._out.pop(name).close()
-                    self._lost.pop(name, None)
+                for offset, (msg, flags, dlc, data) in enumerate(records):
+                    self._broadcast(first + offset, msg.arbitration_id, flags, dlc, data)
             finally:
                 fcntl.flock(self._lock_fd, fcntl.LOCK_UN)
         if self.receive_own_messages:
-            echo = Message(timestamp=time.time(), arbitration_id=msg.arbitration_id,
-                           is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
-                           is_error_frame=msg.is_error_frame, dlc=dlc, data=data,
-                           channel=self.channel, is_rx=False)
+            now = time.time()
             with self._recv_lock:  # in order after the next drain, like any frame
-                heapq.heappush(self._heap, (seq, echo))
-                self._max_read = max(self._max_read, seq)
+                for offset, (msg, flags, dlc, data) in enumerate(records):
+                    echo = Message(timestamp=now, arbitration_id=msg.arbitration_id,
+                                   is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
+                                   is_error_frame=msg.is_error_frame, dlc=dlc, data=data,
+                                   channel=self.channel, is_rx=False)
+                    heapq.heappush(self._heap, (first + offset, echo))
+                self._max_read = max(self._max_read, first + len(records) - 1)
+
+    def _broadcast(self, seq: int, arbitration_id: int, flags: int, dlc: int, data: bytes) -> None:
+        """One numbered frame to every peer; called with the bus lock held."""
+        record = RECORD.pack(seq, 0, arbitration_id, flags, dlc, data)
+        broken = []
+        for name, conn in self._out.items():
+            lost = self._lost[name]
+            try:
+                conn.send(record if not lost else RECORD.pack(seq, lost, arbitration_id, flags, dlc, data))
+                self._lost[name] = 0
+            except BlockingIOError:
+                self._lost[name] = lost + 1
+            except OSError:
+                broken.append(name)  # the peer left or died
+        for name in broken:
+            self._out.pop(name).close()
+            self._lost.pop(name, None)
 
     # -- receiving -----------------------------------------------------------------
 
@@ -265,6 +280,24 @@ class LocalCanBus(BusABC):
                     self._waiter.poll(None if remaining is None else remaining * 1000.0)
                 finally:
                     self._recv_lock.acquire()
+
+    def recv_batch(self) -> list:
+        """Every frame that has arrived, in bus order, without blocking.
+
+        Not part of python-can's BusABC: the hardware layer drains a tick's
+        frames with one call where a bus has it. Filters apply as in recv().
+        """
+        heap, out = self._heap, []
+        with self._recv_lock:
+            for _ in range(2):  # two complete passes make everything read before them safe
+                before = self._max_read
+                self._drain(0)
+                self._safe_upto = before
+                while heap and heap[0][0] <= self._safe_upto:
+                    msg = heapq.heappop(heap)[1]
+                    if self._filters is None or self._matches_filters(msg):
+                        out.append(msg)
+        return out
 
     # -- lifecycle --------------------------------------------------------------
 

@@ -14,40 +14,90 @@ from .record import RunRecord
 CONVERGENCE_TOLERANCE = 0.01  # m or rad, per axis
 
 
-def _settle_time(t: np.ndarray, bad: np.ndarray) -> float | None:
-    """Time after which ``bad`` is never true again (None if bad at the end)."""
-    if not bad.any():
-        return 0.0
-    last = int(np.nonzero(bad)[0][-1])
-    if last + 1 >= len(t):
-        return None
-    return float(t[last + 1] - t[0])
+class SummaryAccumulator:
+    """The summary keys of ``omr-rt simulate --json``, computed over chunks.
+
+    ``add`` takes consecutive samples as arrays (t (N,), the rest (N, 3)), so a
+    run of any length is summarised in constant memory: the simulator passes
+    its whole record at once, the daemon and replay pass a block at a time.
+    """
+
+    def __init__(self, controller: str, trajectory: str, dt_s: float, lower, upper):
+        self.controller, self.trajectory, self.dt_s = controller, trajectory, dt_s
+        self.lower = np.asarray(lower, dtype=float)
+        self.upper = np.asarray(upper, dtype=float)
+        self.t_first = None
+        self.t_last = None
+        self.max_abs_velocity = np.zeros(3)
+        self.max_violation = np.zeros(3)
+        self.max_abs_torque = np.zeros(3)
+        self.last_error = np.zeros(3)
+        self.violation_ends = None  # time of the first sample after the last violation
+        self.divergence_ends = None  # ... after the last position error >= tolerance
+        self.samples = 0
+
+    @staticmethod
+    def _after_last(t: np.ndarray, bad: np.ndarray, previous, t_next_block_start=None):
+        if not bad.any():
+            return previous
+        last = int(np.nonzero(bad)[0][-1])
+        return float(t[last + 1]) if last + 1 < len(t) else "next"
+
+    def add(self, t, q, qdot, q_d, tau) -> None:
+        t = np.asarray(t, dtype=float)
+        if len(t) == 0:
+            return
+        qdot, tau = np.asarray(qdot, dtype=float), np.asarray(tau, dtype=float)
+        error = np.asarray(q, dtype=float) - np.asarray(q_d, dtype=float)
+        if self.t_first is None:
+            self.t_first = float(t[0])
+        # a condition still bad at the end of the previous block ends at this block's start
+        if self.violation_ends == "next":
+            self.violation_ends = float(t[0])
+        if self.divergence_ends == "next":
+            self.divergence_ends = float(t[0])
+        self.t_last = float(t[-1])
+        self.samples += len(t)
+        violation = np.maximum(np.maximum(qdot - self.upper, 0.0), np.maximum(self.lower - qdot, 0.0))
+        np.maximum(self.max_abs_velocity, np.abs(qdot).max(axis=0), out=self.max_abs_velocity)
+        np.maximum(self.max_violation, violation.max(axis=0), out=self.max_violation)
+        np.maximum(self.max_abs_torque, np.abs(tau).max(axis=0), out=self.max_abs_torque)
+        self.last_error = np.abs(error[-1])
+        self.violation_ends = self._after_last(t, (violation > 0).any(axis=1), self.violation_ends)
+        self.divergence_ends = self._after_last(
+            t, (np.abs(error) >= CONVERGENCE_TOLERANCE).any(axis=1), self.divergence_ends)
+
+    def _settled(self, ends) -> float | None:
+        if ends is None:
+            return 0.0
+        if ends == "next":
+            return None  # still bad at the last sample
+        return round(ends - self.t_first, 9)
+
+    def result(self) -> dict:
+        if self.samples == 0:
+            raise ValueError("empty run")
+        return {
+            "controller": self.controller,
+            "trajectory": self.trajectory,
+            "duration_s": round(self.t_last - self.t_first, 9),
+            "dt_s": self.dt_s,
+            "lower_bounds": self.lower.tolist(),
+            "upper_bounds": self.upper.tolist(),
+            "max_abs_velocity": self.max_abs_velocity.tolist(),
+            "max_bound_violation": self.max_violation.tolist(),
+            "time_inside_bounds_s": self._settled(self.violation_ends),
+            "time_to_converge_s": self._settled(self.divergence_ends),
+            "max_abs_torque": self.max_abs_torque.tolist(),
+            "final_position_error": self.last_error.tolist(),
+        }
 
 
 def summarize(rec: RunRecord) -> dict:
-    """The summary keys of ``omr-rt simulate --json`` (and of run and replay)."""
-    lower = np.asarray(rec.lower_bounds)
-    upper = np.asarray(rec.upper_bounds)
-    if len(rec.t) == 0:
-        raise ValueError("empty run")
-    over = np.maximum(rec.qdot - upper, 0.0)
-    under = np.maximum(lower - rec.qdot, 0.0)
-    violation = np.maximum(over, under)
-    error = rec.q - rec.q_d
-    return {
-        "controller": rec.controller,
-        "trajectory": rec.trajectory,
-        "duration_s": round(rec.duration_s, 9),
-        "dt_s": rec.dt_s,
-        "lower_bounds": list(map(float, lower)),
-        "upper_bounds": list(map(float, upper)),
-        "max_abs_velocity": np.abs(rec.qdot).max(axis=0).tolist(),
-        "max_bound_violation": violation.max(axis=0).tolist(),
-        "time_inside_bounds_s": _settle_time(rec.t, (violation > 0).any(axis=1)),
-        "time_to_converge_s": _settle_time(rec.t, (np.abs(error) >= CONVERGENCE_TOLERANCE).any(axis=1)),
-        "max_abs_torque": np.abs(rec.tau).max(axis=0).tolist(),
-        "final_position_error": np.abs(error[-1]).tolist(),
-    }
+    """The summary of a whole :class:`RunRecord`."""
+    acc = SummaryAccumulator(rec.controller, rec.trajectory, rec.dt_s, rec.lower_bounds, rec.upper_bounds)
+    acc.add(rec.t, rec.q, rec.qdot, rec.q_d, rec.tau)
+    return acc.result()
 
 
 def format_table(summaries: list[dict]) -> str:

@@ -138,3 +138,17 @@ def test_bus_folder_is_private(channel, private_localcan):
     os.chmod(private_localcan, 0o700)
     with pytest.raises(can.CanInitializationError, match="letters, digits"):
         can.Bus(interface="localcan", channel="../escape")
+
+
+def test_recv_batch_returns_everything_in_order_and_filters(channel):
+    with can.Bus(interface="localcan", channel=channel, receive_own_messages=True,
+                 can_filters=[{"can_id": 0x100, "can_mask": 0x700}]) as a, \
+            can.Bus(interface="localcan", channel=channel) as b:
+        b.send_batch([can.Message(arbitration_id=0x100 + k, data=bytes([k]), is_extended_id=False)
+                      for k in range(5)])
+        a.send(can.Message(arbitration_id=0x105, data=b"", is_extended_id=False))
+        b.send(can.Message(arbitration_id=0x200, data=b"", is_extended_id=False))  # filtered out
+        time.sleep(0.05)
+        got = a.recv_batch()
+        assert [m.arbitration_id for m in got] == [0x100, 0x101, 0x102, 0x103, 0x104, 0x105]
+        assert a.recv_batch() == []

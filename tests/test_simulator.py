@@ -91,3 +91,17 @@ def test_cli_compare_prints_both(tmp_path):
     runs = json.loads(result.stdout)
     assert [r["controller"] for r in runs] == ["bv", "ct"]
     assert runs[1]["max_bound_violation"][2] > runs[0]["max_bound_violation"][2]
+
+
+def test_summary_over_blocks_equals_summary_at_once():
+    from omr_rt.metrics import SummaryAccumulator
+
+    cfg = config_mod.from_dict({}, "<paper>")
+    rec = simulate(cfg, setup_from(cfg, controller="bv", duration=4.0))
+    whole = summarize(rec)
+    for block in (1, 7, 333, 4001):
+        acc = SummaryAccumulator(rec.controller, rec.trajectory, rec.dt_s, rec.lower_bounds, rec.upper_bounds)
+        for start in range(0, len(rec.t), block):
+            sl = slice(start, start + block)
+            acc.add(rec.t[sl], rec.q[sl], rec.qdot[sl], rec.q_d[sl], rec.tau[sl])
+        assert acc.result() == whole

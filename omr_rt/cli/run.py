@@ -1,0 +1,48 @@
+"""``omr-rt run``: the control daemon (what the systemd unit starts)."""
+
+from __future__ import annotations
+
+from ..daemon import Daemon, RunOptions
+from ..metrics import format_table
+from .common import add_run_arguments, load_config, parse_duration, print_json
+
+
+def add_subparser(subparsers) -> None:
+    p = subparsers.add_parser("run", help="run the control loop on a CAN bus")
+    add_run_arguments(p)
+    p.add_argument("--interface", help="python-can interface (default: [can] interface)")
+    p.add_argument("--channel", help="python-can channel (default: [can] channel)")
+    p.add_argument("--lockstep", action="store_true", help="tick on fresh estimates (firmware-sim --lockstep)")
+    p.add_argument("--log", metavar="FILE.mcap", help="log file (default: [logging] folder, by start time)")
+    p.set_defaults(func=run)
+
+
+def format_run(summary: dict) -> str:
+    lines = []
+    if "max_abs_velocity" in summary:
+        lines.append(format_table([summary]))
+    lat, comp, frames = summary["wake_latency_us"], summary["compute_us"], summary["frames"]
+    lines += [
+        f"ticks {summary['ticks']}, deadline misses {summary['deadline_misses']}, "
+        f"skipped {summary['skipped_ticks']} ({summary['mode']})",
+        f"wake-up lateness [us] p50 {lat['p50']:.0f}  p99 {lat['p99']:.0f}  max {lat['max']:.0f}",
+        f"compute [us]         p50 {comp['p50']:.0f}  p99 {comp['p99']:.0f}  max {comp['max']:.0f}",
+        f"frames rx {frames['rx']}, tx {frames['tx']}, invalid {frames['invalid']}, dropped {frames['dropped']}",
+        f"log {summary['log']}",
+        f"exit: {summary['exit_reason']}",
+    ]
+    lines += [f"warning: {w}" for w in summary["warnings"]]
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    config = load_config(args)
+    options = RunOptions(controller=args.controller, trajectory=args.trajectory,
+                         duration_s=parse_duration(args), lockstep=args.lockstep,
+                         interface=args.interface, channel=args.channel, log=args.log)
+    summary = Daemon(config, options).run()
+    if args.json:
+        print_json(summary)
+    else:
+        print(format_run(summary))
+    return summary["exit_code"]

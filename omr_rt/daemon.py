@@ -1,0 +1,423 @@
+"""The control daemon: lifecycle, the fixed-rate loop, safety, logging.
+
+The controller manager of ros2_control's shape: it owns time and calls
+``hardware.read`` -> estimation -> ``controller.update`` -> ``hardware.write``
+once per tick. The math it calls is the same pure code the offline simulator
+and replay use.
+
+Lifecycle: STARTING (wait for every board's heartbeat) -> ARMING (clear errors,
+torque mode, closed loop; confirmed by heartbeats) -> RUNNING (the reference;
+after its end hold the last pose or stop, per config) -> STOPPING (zero
+torque, axes IDLE) -> exit 0. FAULT (stale encoder data, an axis error or an
+axis leaving closed loop, a missing heartbeat, NaN in state or command): zero
+torque, axes IDLE, the reason logged, exit code 3.
+
+Real time: absolute deadlines on the monotonic clock; each tick records its
+wake-up lateness and compute time; an overrun skips the missed ticks and
+counts them. Lockstep: each tick waits for a fresh estimate from every axis
+instead of a deadline (paired with ``firmware-sim --lockstep``).
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+import signal
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import rt
+from .bus import open_bus
+from .cansimple import AxisState
+from .config import Config
+from .controllers import make_controller
+from .errors import BusError, ControlFault, OmrError
+from .estimation import WheelOdometry
+from .hardware import OdriveAxes
+from .logproc import FLAG_ERROR, FLAG_EXTENDED, FLAG_RTR, LogClient
+from .metrics import SummaryAccumulator
+from .model import RobotModel
+from .sdnotify import Notifier
+from .timing import Histogram
+from .trajectories import Hold, check_condition_14, make_trajectory
+
+EXIT_OK, EXIT_FAULT = 0, 3
+SUMMARY_BLOCK = 1000  # ticks summarised at a time (numpy), once a second at 1 kHz
+
+
+@dataclass
+class RunOptions:
+    controller: str | None = None
+    trajectory: str | None = None
+    duration_s: float | None = None
+    lockstep: bool = False
+    interface: str | None = None
+    channel: str | None = None
+    log: str | None = None  # explicit file; default: [logging] folder, named by start time
+
+
+@dataclass
+class Counters:
+    ticks: int = 0
+    deadline_misses: int = 0
+    skipped_ticks: int = 0
+    torque_commands: int = 0
+
+
+@dataclass
+class Outcome:
+    exit_code: int = EXIT_OK
+    exit_reason: str = ""
+    events: list = field(default_factory=list)
+
+
+class Daemon:
+    def __init__(self, config: Config, options: RunOptions, notifier: Notifier | None = None):
+        self.config = config
+        self.options = options
+        self.notifier = notifier or Notifier()
+        d = config.daemon
+        self.period = 1.0 / d.rate_hz
+        self.kind = options.controller or config.controller.kind
+        self.trajectory_name = options.trajectory or config.trajectory.name
+        traj_cfg = config.trajectory
+        trajectory = make_trajectory(traj_cfg, self.trajectory_name)
+        # Proposition 2 needs (14) over the whole reference: refuse before any frame is sent
+        check_condition_14(trajectory, config.controller, traj_cfg.duration_s)
+        self.reference = Hold(trajectory, traj_cfg.duration_s)
+        run_for = options.duration_s
+        if traj_cfg.at_end == "stop":
+            run_for = traj_cfg.duration_s if run_for is None else min(run_for, traj_cfg.duration_s)
+        self.run_for = run_for  # None: until SIGTERM (hold the last pose)
+        self.model = RobotModel.from_config(config.robot)
+        self.controller = make_controller(self.kind, self.model, config.controller)
+        self.odometry = WheelOdometry(self.model, config.simulation.initial_pose)
+        self.limit = d.torque_limit_nm
+        self.counters = Counters()
+        self.latency = Histogram()
+        self.compute = Histogram()
+        self.outcome = Outcome()
+        self.stop_requested: str | None = None
+        self.state = "STARTING"
+        self.log: LogClient | None = None
+        self.hw: OdriveAxes | None = None
+        self.t0_wall = time.time()
+        self.summary_acc = SummaryAccumulator(self.kind, self.trajectory_name, self.period,
+                                              config.controller.lower_bounds, config.controller.upper_bounds)
+        self._block: list = []
+        self.warnings: list[str] = []
+
+    # -- events and logging --------------------------------------------------------
+
+    def event(self, level: str, name: str, detail: str = "") -> None:
+        self.outcome.events.append({"level": level, "event": name, "detail": detail})
+        if self.log is not None:
+            self.log.add(("e", time.time_ns(), time.time() - self.t0_wall, level, name, detail))
+            self.log.flush()
+
+    def _tap(self, direction: str, msg) -> None:
+        if self.log is not None:
+            flags = (FLAG_EXTENDED if msg.is_extended_id else 0) | (FLAG_RTR if msg.is_remote_frame else 0) \
+                | (FLAG_ERROR if msg.is_error_frame else 0)
+            self.log.add(("f", 1 if direction == "tx" else 0, msg.timestamp, msg.arbitration_id, flags,
+                          msg.dlc, bytes(msg.data)))
+
+    def _transition(self, state: str, detail: str = "") -> None:
+        self.state = state
+        self.event("info", state.lower(), detail)
+        self.notifier.status(f"{state}{': ' + detail if detail else ''}")
+
+    # -- set-up ------------------------------------------------------------------------
+
+    def _realtime_setup(self) -> None:
+        d = self.config.daemon
+        steps = [rt.set_timer_slack(d.timer_slack_ns)]
+        if d.cpu_affinity:
+            steps.append(rt.set_affinity(d.cpu_affinity))
+        if d.lock_memory:
+            steps.append(rt.lock_memory())
+        if d.sched_fifo_priority:
+            steps.append(rt.set_fifo(d.sched_fifo_priority))
+        self.warnings = [w for w in steps if w]
+
+    def _install_signals(self):
+        def request_stop(signum, frame):
+            self.stop_requested = signal.Signals(signum).name
+
+        previous = {s: signal.signal(s, request_stop) for s in (signal.SIGTERM, signal.SIGINT)}
+        return previous
+
+    # -- phases ------------------------------------------------------------------------
+
+    def _wait_for(self, timeout: float, done, feed: bool = False, poll_heartbeats: bool = False) -> bool:
+        """Process frames until done() or timeout; feed the watchdogs with zero torque meanwhile."""
+        hw = self.hw
+        deadline = time.monotonic() + timeout
+        next_feed = next_poll = 0.0
+        while time.monotonic() < deadline:
+            if self.stop_requested:
+                return False
+            if done():
+                return True
+            now = time.monotonic()
+            if feed and now >= next_feed:
+                hw.write((0.0, 0.0, 0.0))
+                next_feed = now + 0.005
+            if poll_heartbeats and now >= next_poll:
+                hw.request_heartbeats()
+                next_poll = now + 0.25
+            hw.wait(0.002 if feed else 0.02)
+            self.log and self.log.flush()
+        return done()
+
+    def _check_axes(self, now: float) -> None:
+        """Raise ControlFault on stale data, an axis error or a lost heartbeat.
+
+        In lockstep, wall-clock ages mean nothing (simulated time stands still
+        between ticks); stale data is caught by the lockstep timeout instead."""
+        d = self.config.daemon
+        ages = not self.options.lockstep
+        for axis in self.hw.axes.values():
+            age = now - axis.encoder_time
+            if ages and age > d.max_encoder_age_s:
+                raise ControlFault(f"encoder data of node {axis.node_id} is {age * 1e3:.1f} ms old "
+                                   f"(limit {d.max_encoder_age_s * 1e3:.1f} ms)")
+            if axis.axis_error:
+                raise ControlFault(f"node {axis.node_id} reports axis error 0x{axis.axis_error:08X}")
+            if axis.axis_state != AxisState.CLOSED_LOOP_CONTROL:
+                raise ControlFault(f"node {axis.node_id} left closed loop (axis state {axis.axis_state})")
+            hb_age = now - axis.heartbeat_time
+            if ages and hb_age > d.heartbeat_timeout_s:
+                raise ControlFault(f"no heartbeat from node {axis.node_id} for {hb_age * 1e3:.0f} ms")
+
+    def _tick(self, tick: int, now: float) -> None:
+        """One read -> update -> write, after hw.read(). Real-time path."""
+        self._check_axes(now)
+        angles, speeds = self.hw.wheel_state()
+        q, qdot = self.odometry.update(angles, speeds)
+        t = tick * self.period
+        ref = self.reference.sample(t)
+        out = self.controller.update(q, qdot, ref)
+        lim = self.limit
+        tau = tuple(-lim if x < -lim else lim if x > lim else x for x in out.tau)
+        if not all(map(math.isfinite, q + qdot + tau)):
+            raise ControlFault(f"NaN or infinity in state or command at t = {t:.3f} s")
+        self.hw.write(tau)
+        self.counters.torque_commands += 3
+        if self.log is not None:
+            self.log.add(("s", time.time_ns(), t, q, qdot, ref.q, ref.qdot, tau, out.tau_ct, out.tau_lv,
+                          out.f, out.a))
+        block = self._block
+        block.append((t, q, qdot, ref.q, tau))
+        if len(block) >= SUMMARY_BLOCK:
+            self._summarise_block()
+
+    def _summarise_block(self) -> None:
+        if self._block:
+            t, q, qdot, qd, tau = zip(*self._block)
+            self.summary_acc.add(np.array(t), np.array(q), np.array(qdot), np.array(qd), np.array(tau))
+            self._block = []
+
+    def _run_realtime(self) -> None:
+        hw, counters, period = self.hw, self.counters, self.period
+        d = self.config.daemon
+        fresh = lambda: all(time.monotonic() - a.encoder_time < d.max_encoder_age_s  # noqa: E731
+                            for a in hw.axes.values())
+        if not self._wait_for(d.max_encoder_age_s * 10 + 0.5, fresh, feed=True):
+            if self.stop_requested:
+                return
+            raise ControlFault("no fresh encoder estimates after arming")
+        watchdog_every = self.notifier.watchdog_interval_s
+        next_watchdog = next_status = 0.0
+        start = time.monotonic()
+        tick = 0
+        spin = d.spin_s
+        log = self.log
+        while True:
+            deadline = start + tick * period
+            rt.sleep_until(deadline, spin)
+            wake = hw.read()
+            lateness = wake - deadline
+            if lateness > period / 2:
+                counters.deadline_misses += 1
+            self._tick(tick, wake)
+            done = time.monotonic()
+            compute = done - wake
+            self.latency.add(lateness * 1e6)
+            self.compute.add(compute * 1e6)
+            counters.ticks += 1
+            # an overrun skips the ticks whose deadlines passed, it never bursts
+            next_tick = tick + 1
+            behind = int((done - start) / period) - next_tick + 1
+            missed = max(0, behind)
+            if log is not None:
+                log.add(("t", time.time_ns(), tick, lateness * 1e6, compute * 1e6, missed))
+                log.flush()
+            counters.skipped_ticks += missed
+            tick = next_tick + missed
+            if self.stop_requested or (self.run_for is not None and tick * period >= self.run_for - 1e-9):
+                return
+            if watchdog_every and done >= next_watchdog:
+                self.notifier.watchdog()
+                next_watchdog = done + watchdog_every
+            if done >= next_status:
+                if next_status:
+                    self.notifier.status(f"RUNNING t={tick * period:.1f}s ticks={counters.ticks} "
+                                         f"misses={counters.deadline_misses}")
+                next_status = done + d.status_interval_s
+
+    def _run_lockstep(self) -> None:
+        hw, counters, period = self.hw, self.counters, self.period
+        timeout = self.config.daemon.lockstep_timeout_s
+        axes = list(hw.axes.values())
+        seen = [a.encoder_count for a in axes]
+        hw.request_encoders()
+        watchdog_every = self.notifier.watchdog_interval_s
+        next_watchdog = 0.0
+        tick = 0
+        while True:
+            deadline = time.monotonic() + timeout
+            while any(a.encoder_count == s for a, s in zip(axes, seen)):
+                if self.stop_requested:
+                    return
+                if not hw.wait(max(0.0, min(0.1, deadline - time.monotonic()))) and time.monotonic() > deadline:
+                    raise ControlFault(f"lockstep: no encoder estimates for {timeout:.1f} s")
+            hw.read()  # anything else queued (heartbeats)
+            seen = [a.encoder_count for a in axes]
+            wake = time.monotonic()
+            self._tick(tick, wake)
+            compute = time.monotonic() - wake
+            self.compute.add(compute * 1e6)
+            self.latency.add(0.0)
+            counters.ticks += 1
+            if self.log is not None:
+                self.log.add(("t", time.time_ns(), tick, 0.0, compute * 1e6, 0))
+                self.log.flush()
+            tick += 1
+            if self.stop_requested or (self.run_for is not None and tick * period >= self.run_for - 1e-9):
+                return
+            if watchdog_every and wake >= next_watchdog:
+                self.notifier.watchdog()
+                next_watchdog = wake + watchdog_every
+
+    # -- the whole run -----------------------------------------------------------------
+
+    def run(self) -> dict:
+        cfg = self.config
+        d = cfg.daemon
+        interface = self.options.interface or cfg.can.interface
+        channel = self.options.channel or cfg.can.channel
+        previous = self._install_signals()
+        try:
+            if cfg.logging.enabled:
+                # fork the logger before the bus exists (it holds no bus sockets) and before
+                # the real-time set-up (it must not inherit SCHED_FIFO or the loop's CPU)
+                self.log = LogClient(cfg.logging.folder, self.options.log, cfg.source, cfg.text,
+                                     cfg.logging.chunk_interval_s, cfg.logging.rotate_bytes, cfg.logging.rotate_s)
+            self._realtime_setup()
+            for warning in self.warnings:
+                self.event("warning", "realtime", warning)
+            bus = open_bus(interface, channel, cfg.can.bitrate)
+            self.hw = OdriveAxes(bus, cfg.can, tap=self._tap)
+            self.event("info", "starting", f"bus {interface}:{channel}, controller {self.kind}, "
+                                           f"trajectory {self.trajectory_name}, "
+                                           f"{'lockstep' if self.options.lockstep else f'{d.rate_hz:g} Hz'}")
+            try:
+                self._run_phases()
+            finally:
+                bus.shutdown()
+        except ControlFault as exc:
+            if self.state != "FAULT":  # a fault before arming: nothing to stop, but say it
+                self.state = "FAULT"
+                self.event("fault", "fault", str(exc))
+            self.outcome = Outcome(EXIT_FAULT, f"fault: {exc}", self.outcome.events)
+        except OmrError as exc:
+            self.outcome = Outcome(exc.exit_code, f"error: {exc}", self.outcome.events)
+            self.event("fault", "error", str(exc))
+        finally:
+            gc.enable()
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+            self.notifier.stopping(self.outcome.exit_reason)
+            if self.log is not None:
+                self.log.close()
+            self.notifier.close()
+        return self.summary(interface, channel)
+
+    def _run_phases(self) -> None:
+        d = self.config.daemon
+        hw = self.hw
+        nodes = hw.axes.values()
+        if not self._wait_for(d.startup_timeout_s, lambda: all(a.heartbeat_time > -math.inf for a in nodes),
+                              poll_heartbeats=True):
+            if self.stop_requested:
+                return self._stop(f"{self.stop_requested} while starting")
+            missing = [a.node_id for a in nodes if a.heartbeat_time == -math.inf]
+            raise ControlFault(f"no heartbeat from node(s) {missing} within {d.startup_timeout_s:g} s")
+        self._transition("ARMING")
+        try:
+            hw.activate()
+            armed = lambda: all(a.axis_state == AxisState.CLOSED_LOOP_CONTROL and not a.axis_error  # noqa: E731
+                                for a in nodes)
+            if not self._wait_for(d.arming_timeout_s, armed, feed=not self.options.lockstep):
+                if self.stop_requested:
+                    return self._stop(f"{self.stop_requested} while arming")
+                states = {a.node_id: (a.axis_state, hex(a.axis_error)) for a in nodes}
+                raise ControlFault(f"axes not in closed loop within {d.arming_timeout_s:g} s: {states}")
+            self._transition("RUNNING", f"{self.kind} on {self.trajectory_name}")
+            self.notifier.ready(f"RUNNING {self.kind} on {self.trajectory_name}")
+            if d.freeze_gc:
+                rt.freeze_garbage_collection()
+            if self.options.lockstep:
+                self._run_lockstep()
+            else:
+                self._run_realtime()
+        except ControlFault as exc:
+            self._safe_stop()
+            self.event("fault", "fault", str(exc))
+            self.state = "FAULT"
+            raise
+        self._stop(self.stop_requested or "reference finished")
+
+    def _safe_stop(self) -> None:
+        try:
+            self.hw.deactivate()
+        except BusError as exc:
+            self.event("fault", "stop-failed", str(exc))
+
+    def _stop(self, reason: str) -> None:
+        self._transition("STOPPING", reason)
+        self._safe_stop()
+        self.outcome = Outcome(EXIT_OK, f"stopped: {reason}", self.outcome.events)
+        self.state = "FINISHED"
+
+    # -- the summary ---------------------------------------------------------------------
+
+    def summary(self, interface: str, channel: str) -> dict:
+        self._summarise_block()
+        try:
+            result = self.summary_acc.result()
+        except ValueError:  # no tick ran
+            result = {"controller": self.kind, "trajectory": self.trajectory_name}
+        hw = self.hw
+        result.update({
+            "ticks": self.counters.ticks,
+            "deadline_misses": self.counters.deadline_misses,
+            "skipped_ticks": self.counters.skipped_ticks,
+            "wake_latency_us": self.latency.summary(),
+            "compute_us": self.compute.summary(),
+            "frames": {"rx": hw.rx if hw else 0, "tx": hw.tx if hw else 0,
+                       "invalid": hw.invalid if hw else 0, "dropped": hw.frames_dropped if hw else 0,
+                       "torque_commands": self.counters.torque_commands},
+            "log": str(self.log.first_path) if self.log else None,
+            "log_dropped_batches": self.log.dropped_batches if self.log else 0,
+            "bus": f"{interface}:{channel}",
+            "mode": "lockstep" if self.options.lockstep else "realtime",
+            "state": self.state,
+            "exit_reason": self.outcome.exit_reason,
+            "exit_code": self.outcome.exit_code,
+            "warnings": self.warnings,
+        })
+        return result

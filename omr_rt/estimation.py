@@ -1,0 +1,34 @@
+"""Body velocity and pose from wheel encoders: wheel kinematics, pure.
+
+qdot = B(phi)^-T thetadot (the rolling constraint of eq. (2) inverted) and
+odometry dq = B(phi_mid)^-T dtheta from wheel angle increments, with phi at
+the middle of the increment. Real-time safe: floats and tuples only.
+"""
+
+from __future__ import annotations
+
+from .model import RobotModel, Vec3
+
+
+class WheelOdometry:
+    def __init__(self, model: RobotModel, initial_pose: Vec3 = (0.0, 0.0, 0.0)):
+        self.model = model
+        self.pose: Vec3 = tuple(initial_pose)  # type: ignore[assignment]
+        self.velocity: Vec3 = (0.0, 0.0, 0.0)
+        self._last_angles: Vec3 | None = None
+
+    def update(self, wheel_angles: Vec3, wheel_speeds: Vec3) -> tuple[Vec3, Vec3]:
+        """New wheel angles [rad] and speeds [rad/s] -> (pose q, velocity qdot)."""
+        model = self.model
+        if self._last_angles is not None:
+            last = self._last_angles
+            increment = (wheel_angles[0] - last[0], wheel_angles[1] - last[1], wheel_angles[2] - last[2])
+            phi = self.pose[2]
+            # the heading change first, then the translation at the mid heading
+            dphi = model.body_velocity(phi, increment)[2]
+            dx, dy, dp = model.body_velocity(phi + 0.5 * dphi, increment)
+            p = self.pose
+            self.pose = (p[0] + dx, p[1] + dy, p[2] + dp)
+        self._last_angles = wheel_angles
+        self.velocity = model.body_velocity(self.pose[2], wheel_speeds)
+        return self.pose, self.velocity

@@ -1,0 +1,193 @@
+"""The daemon's logger: a child process that turns tick records into MCAP.
+
+The control loop must not pay for JSON encoding, compression or disk writes,
+so it hands each tick's records to this process over a ``SOCK_SEQPACKET``
+socketpair (atomic messages; non-blocking, never waits). The child encodes and
+writes them with :class:`~omr_rt.mcaplog.LogWriter`, rotates files by size or
+time, and finishes the file when the loop closes the socket -- also when the
+daemon is killed, since the kernel closes the socket then. It ignores SIGINT
+and SIGTERM: the daemon decides when logging ends.
+
+Records (tuples, pickled per batch):
+  ("f", direction, timestamp_s, arbitration_id, flags, dlc, data)  a CAN frame; direction 0 rx, 1 tx
+  ("s", wall_ns, t, q, qdot, q_d, qdot_d, tau, tau_ct, tau_lv, f, a)  a control step
+  ("t", wall_ns, tick, wake_latency_us, compute_us, missed)  loop timing
+  ("e", wall_ns, t, level, event, detail)  a lifecycle event or fault
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+import pickle
+import signal
+import socket
+import sys
+import time
+from pathlib import Path
+
+from .errors import LogError
+from .mcaplog import LogWriter, frame_message, state_message
+
+FLAG_EXTENDED, FLAG_RTR, FLAG_ERROR = 1, 2, 4
+BACKLOG_BATCHES = 10_000  # about 10 s of ticks at 1 kHz before records are dropped
+
+
+def log_path(folder: str | Path, start: float, index: int = 0, explicit: str | None = None) -> Path:
+    """logs/omr-YYYYmmdd-HHMMSS.mcap (or the explicit name), -001, -002 ... when rotated."""
+    if explicit:
+        base = Path(explicit)
+    else:
+        base = Path(folder) / time.strftime("omr-%Y%m%d-%H%M%S.mcap", time.localtime(start))
+    return base if index == 0 else base.with_name(f"{base.stem}-{index:03d}{base.suffix}")
+
+
+class _Files:
+    """The file being written, and the rotation to the next."""
+
+    def __init__(self, folder, explicit, config_source, config_text, chunk_interval_s, rotate_bytes, rotate_s):
+        self.folder, self.explicit = folder, explicit
+        self.config_source, self.config_text = config_source, config_text
+        self.chunk_interval_s, self.rotate_bytes, self.rotate_s = chunk_interval_s, rotate_bytes, rotate_s
+        self.start = time.time()
+        self.index = 0
+        self.writer = self._open()
+
+    def _open(self) -> LogWriter:
+        writer = LogWriter(log_path(self.folder, self.start, self.index, self.explicit), self.chunk_interval_s)
+        writer.add_config(self.config_source, self.config_text)
+        self.opened = time.monotonic()
+        return writer
+
+    def maybe_rotate(self) -> None:
+        w = self.writer
+        if (self.rotate_bytes and w.bytes_written() >= self.rotate_bytes) or \
+                (self.rotate_s and time.monotonic() - self.opened >= self.rotate_s):
+            w.finish()
+            self.index += 1
+            self.writer = self._open()
+
+
+def write_records(writer: LogWriter, records) -> None:
+    add = writer.add
+    for rec in records:
+        kind = rec[0]
+        if kind == "f":
+            _, direction, stamp, ident, flags, dlc, data = rec
+            add("/can/tx" if direction else "/can/rx", int(stamp * 1e9),
+                frame_message(stamp, ident, data, bool(flags & FLAG_RTR), bool(flags & FLAG_EXTENDED),
+                              bool(flags & FLAG_ERROR), dlc))
+        elif kind == "s":
+            add("/omr/state", rec[1], state_message(*rec[2:]))
+        elif kind == "t":
+            _, wall_ns, tick, latency, compute, missed = rec
+            add("/omr/timing", wall_ns, {"tick": tick, "wake_latency_us": latency, "compute_us": compute,
+                                         "missed": missed})
+        elif kind == "e":
+            _, wall_ns, t, level, event, detail = rec
+            add("/omr/events", wall_ns, {"t": t, "level": level, "event": event, "detail": detail})
+
+
+def logger_main(sock: socket.socket, files_args: tuple) -> int:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    try:  # a background job: never compete with the loop
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        os.sched_setaffinity(0, range(os.cpu_count() or 1))
+        os.nice(10)
+    except (OSError, AttributeError):
+        pass
+    files = _Files(*files_args)
+    try:
+        while True:
+            data = sock.recv(1 << 20)
+            if not data:
+                break
+            write_records(files.writer, pickle.loads(data))
+            files.maybe_rotate()
+    except (OSError, LogError) as exc:
+        print(f"omr-rt: logger: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        try:
+            files.writer.finish()
+        except OSError as exc:
+            print(f"omr-rt: logger: cannot finish the log: {exc}", file=sys.stderr)
+    return 0
+
+
+class LogClient:
+    """The loop's end: ``add`` records during a tick, ``flush`` once per tick."""
+
+    def __init__(self, folder, explicit, config_source, config_text, chunk_interval_s=1.0,
+                 rotate_bytes=0, rotate_s=0.0):
+        parent, child = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        self.first_path = log_path(folder, time.time(), 0, explicit)
+        try:
+            self.first_path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise LogError(f"cannot create log folder {self.first_path.parent}: {exc.strerror}") from exc
+        args = (folder, explicit, config_source, config_text, chunk_interval_s, rotate_bytes, rotate_s)
+        sys.stdout.flush(), sys.stderr.flush()
+        self.pid = os.fork()
+        if self.pid == 0:  # the logger
+            parent.close()
+            code = 1
+            try:
+                code = logger_main(child, args)
+            finally:
+                os._exit(code)
+        child.close()
+        for size in (4 << 20, 1 << 20, 256 << 10):
+            try:
+                parent.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, size)
+                break
+            except OSError:
+                continue
+        parent.setblocking(False)
+        self.sock = parent
+        self.pending: list = []
+        self.backlog: collections.deque = collections.deque()
+        self.dropped_batches = 0
+        self.batches = 0
+
+    def add(self, record) -> None:
+        self.pending.append(record)
+
+    def flush(self) -> None:
+        """Hand this tick's records to the logger without blocking."""
+        if self.pending:
+            self.backlog.append(pickle.dumps(self.pending, protocol=pickle.HIGHEST_PROTOCOL))
+            self.pending = []
+            if len(self.backlog) > BACKLOG_BATCHES:
+                self.backlog.popleft()
+                self.dropped_batches += 1
+        while self.backlog:
+            try:
+                self.sock.send(self.backlog[0])
+            except BlockingIOError:
+                return
+            except OSError:
+                self.dropped_batches += len(self.backlog)
+                self.backlog.clear()
+                return
+            self.backlog.popleft()
+            self.batches += 1
+
+    def close(self, timeout_s: float = 30.0) -> int:
+        """Send what is left, close the socket and wait for the logger to finish the file."""
+        self.flush()
+        deadline = time.monotonic() + timeout_s
+        while self.backlog and time.monotonic() < deadline:
+            time.sleep(0.005)
+            self.flush()
+        self.sock.close()
+        while True:
+            pid, status = os.waitpid(self.pid, os.WNOHANG)
+            if pid:
+                return os.waitstatus_to_exitcode(status)
+            if time.monotonic() > deadline:
+                os.kill(self.pid, signal.SIGKILL)
+                os.waitpid(self.pid, 0)
+                return -9
+            time.sleep(0.01)
