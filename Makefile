@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/omr-rt simulate --compare --plot logs/demo.png --log logs/demo.mcap
+	$(BIN)/omr-rt demo
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow"

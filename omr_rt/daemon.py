@@ -36,6 +36,7 @@ from .controllers import make_controller
 from .errors import BusError, ControlFault, OmrError
 from .estimation import WheelOdometry
 from .hardware import OdriveAxes
+from .logread import run_metadata
 from .logproc import FLAG_ERROR, FLAG_EXTENDED, FLAG_RTR, LogClient
 from .metrics import SummaryAccumulator
 from .model import RobotModel
@@ -314,8 +315,11 @@ class Daemon:
             if cfg.logging.enabled:
                 # fork the logger before the bus exists (it holds no bus sockets) and before
                 # the real-time set-up (it must not inherit SCHED_FIFO or the loop's CPU)
+                info = run_metadata(self.kind, self.trajectory_name, self.period, cfg.controller.lower_bounds,
+                                    cfg.controller.upper_bounds, "lockstep" if self.options.lockstep else "realtime")
                 self.log = LogClient(cfg.logging.folder, self.options.log, cfg.source, cfg.text,
-                                     cfg.logging.chunk_interval_s, cfg.logging.rotate_bytes, cfg.logging.rotate_s)
+                                     cfg.logging.chunk_interval_s, cfg.logging.rotate_bytes, cfg.logging.rotate_s,
+                                     info)
             self._realtime_setup()
             for warning in self.warnings:
                 self.event("warning", "realtime", warning)

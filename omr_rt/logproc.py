@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 from .errors import LogError
+from .logread import RUN_METADATA
 from .mcaplog import LogWriter, frame_message, state_message
 
 FLAG_EXTENDED, FLAG_RTR, FLAG_ERROR = 1, 2, 4
@@ -45,8 +46,9 @@ def log_path(folder: str | Path, start: float, index: int = 0, explicit: str | N
 class _Files:
     """The file being written, and the rotation to the next."""
 
-    def __init__(self, folder, explicit, config_source, config_text, chunk_interval_s, rotate_bytes, rotate_s):
-        self.folder, self.explicit = folder, explicit
+    def __init__(self, folder, explicit, config_source, config_text, chunk_interval_s, rotate_bytes, rotate_s,
+                 run_info):
+        self.folder, self.explicit, self.run_info = folder, explicit, run_info
         self.config_source, self.config_text = config_source, config_text
         self.chunk_interval_s, self.rotate_bytes, self.rotate_s = chunk_interval_s, rotate_bytes, rotate_s
         self.start = time.time()
@@ -56,6 +58,7 @@ class _Files:
     def _open(self) -> LogWriter:
         writer = LogWriter(log_path(self.folder, self.start, self.index, self.explicit), self.chunk_interval_s)
         writer.add_config(self.config_source, self.config_text)
+        writer.add_metadata(RUN_METADATA, self.run_info)
         self.opened = time.monotonic()
         return writer
 
@@ -120,14 +123,15 @@ class LogClient:
     """The loop's end: ``add`` records during a tick, ``flush`` once per tick."""
 
     def __init__(self, folder, explicit, config_source, config_text, chunk_interval_s=1.0,
-                 rotate_bytes=0, rotate_s=0.0):
+                 rotate_bytes=0, rotate_s=0.0, run_info=None):
         parent, child = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         self.first_path = log_path(folder, time.time(), 0, explicit)
         try:
             self.first_path.parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise LogError(f"cannot create log folder {self.first_path.parent}: {exc.strerror}") from exc
-        args = (folder, explicit, config_source, config_text, chunk_interval_s, rotate_bytes, rotate_s)
+        args = (folder, explicit, config_source, config_text, chunk_interval_s, rotate_bytes, rotate_s,
+                run_info or {})
         sys.stdout.flush(), sys.stderr.flush()
         self.pid = os.fork()
         if self.pid == 0:  # the logger

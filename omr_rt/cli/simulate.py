@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from ..logread import RUN_METADATA, run_metadata
 from ..mcaplog import LogWriter, write_record
 from ..metrics import format_table, summarize
 from ..simulator import setup_from, simulate
@@ -31,7 +32,9 @@ def run(args) -> int:
         for rec in records:
             path = args.log if len(records) == 1 else args.log.replace(".mcap", f"-{rec.controller}.mcap")
             writer = LogWriter(path)
-            writer.add_config(config.source, _config_text(config))
+            writer.add_config(config.source, config.text)
+            writer.add_metadata(RUN_METADATA, run_metadata(rec.controller, rec.trajectory, rec.dt_s,
+                                                           rec.lower_bounds, rec.upper_bounds, "offline"))
             write_record(writer, rec)
             writer.finish()
     if args.plot:
@@ -45,10 +48,3 @@ def run(args) -> int:
         print(format_table(summaries))
     return 0
 
-
-def _config_text(config) -> str:
-    try:
-        with open(config.source, encoding="utf-8") as fh:
-            return fh.read()
-    except OSError:
-        return ""

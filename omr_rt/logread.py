@@ -1,0 +1,88 @@
+"""Reading omr-rt MCAP logs, whole or cut short by a crash, in constant memory.
+
+Records are read in file order with the mcap library's StreamReader, so no
+summary or index is needed: a file whose writer died is read up to its last
+complete chunk, and :class:`McapLog` says how many messages it recovered and
+whether the file was finished (its footer present).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from mcap.records import Channel, Footer, Message, Metadata
+from mcap.stream_reader import StreamReader
+
+from .errors import LogError
+from .record import STATE_FIELDS, RecordBuilder, RunRecord
+
+RUN_METADATA = "omr_rt.run"
+
+
+class McapLog:
+    """One pass over a log; iterate :meth:`messages`, then read the counters."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        try:
+            self._stream = open(self.path, "rb")
+        except OSError as exc:
+            raise LogError(f"cannot read log {self.path}: {exc.strerror}") from exc
+        self.channels: dict[int, str] = {}
+        self.metadata: dict[str, dict] = {}
+        self.recovered = 0
+        self.finished = False
+        self.error: str | None = None
+
+    def messages(self, topics=None, decode: bool = True):
+        """Yield (topic, log_time_ns, message) in file order; message is a dict (or bytes)."""
+        wanted = set(topics) if topics else None
+        try:
+            for record in StreamReader(self._stream, record_size_limit=1 << 30).records:
+                if isinstance(record, Message):
+                    topic = self.channels.get(record.channel_id)
+                    self.recovered += 1
+                    if wanted is None or topic in wanted:
+                        yield topic, record.log_time, json.loads(record.data) if decode else record.data
+                elif isinstance(record, Channel):
+                    self.channels[record.id] = record.topic
+                elif isinstance(record, Metadata):
+                    self.metadata[record.name] = dict(record.metadata)
+                elif isinstance(record, Footer):
+                    self.finished = True
+        except Exception as exc:  # a truncated or damaged file: keep what was complete
+            if not self.recovered and not self.channels:
+                self._stream.close()
+                raise LogError(f"{self.path}: not an MCAP file or damaged at the start ({exc})") from exc
+            self.error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+        finally:
+            self._stream.close()
+
+    def status(self) -> str:
+        if self.finished:
+            return f"{self.recovered} messages, file finished"
+        return (f"{self.recovered} messages recovered; the file was not finished "
+                f"(cut short{': ' + self.error if self.error else ''})")
+
+
+def read_record(path: str | Path) -> tuple[RunRecord, McapLog]:
+    """The state channel of a log as a RunRecord (for plots and comparisons)."""
+    log = McapLog(path)
+    rec = RecordBuilder()
+    for _, _, msg in log.messages(topics=["/omr/state"]):
+        rec.add(msg["t"], **{name: msg[name] for name in STATE_FIELDS})
+    if not len(rec):
+        raise LogError(f"{path}: no /omr/state messages ({log.status()})")
+    info = log.metadata.get(RUN_METADATA, {})
+    lower = json.loads(info.get("lower_bounds", "[0, 0, 0]"))
+    upper = json.loads(info.get("upper_bounds", "[0, 0, 0]"))
+    record = rec.build(info.get("controller", "?"), info.get("trajectory", "?"),
+                       float(info.get("dt_s", "0") or 0), lower, upper)
+    return record, log
+
+
+def run_metadata(controller: str, trajectory: str, dt_s: float, lower, upper, mode: str) -> dict[str, str]:
+    """The ``omr_rt.run`` metadata record: what a reader needs to interpret the state channel."""
+    return {"controller": controller, "trajectory": trajectory, "dt_s": repr(dt_s),
+            "lower_bounds": json.dumps(list(lower)), "upper_bounds": json.dumps(list(upper)), "mode": mode}

@@ -1,0 +1,168 @@
+"""The daemon against the simulator over localcan, as two processes."""
+
+import os
+import signal
+import struct
+import time
+
+import can
+import pytest
+
+from omr_rt import cansimple as cs
+from omr_rt import config as config_mod
+from omr_rt.logread import McapLog
+from omr_rt.metrics import summarize
+from omr_rt.simulator import setup_from, simulate
+
+from daemonrig import events, finish, frames, start_daemon, write_config
+from simhost import ProcessSim
+
+TORQUE, STATE = cs.SetInputTorque.CMD, cs.SetAxisState.CMD
+
+
+def torque_of(data):
+    return struct.unpack_from("<f", data)[0]
+
+
+def test_lockstep_matches_the_offline_simulator(tmp_path, channel):
+    cfg_path = write_config(tmp_path)
+    log = tmp_path / "lockstep.mcap"
+    sim = ProcessSim(channel, cfg_path, lockstep=True)
+    code, summary, err = finish(start_daemon(channel, cfg_path, "--lockstep", "--duration", 6, log=log))
+    sim_summary = sim.stop()
+    assert code == 0, err
+    assert summary["ticks"] == 6000 and summary["exit_reason"] == "stopped: reference finished"
+    offline = summarize(simulate(config_mod.load_file(cfg_path),
+                                 setup_from(config_mod.load_file(cfg_path), "bv", duration=6.0 - 0.001)))
+    # the same qualitative results; float32 on the wire makes the numbers differ a little
+    for key in ("max_abs_velocity", "max_bound_violation", "max_abs_torque"):
+        assert summary[key] == pytest.approx(offline[key], abs=2e-3), key
+    assert summary["time_inside_bounds_s"] == pytest.approx(offline["time_inside_bounds_s"], abs=0.005)
+    assert summary["time_to_converge_s"] == pytest.approx(offline["time_to_converge_s"], abs=0.02)
+    assert max(summary["max_bound_violation"]) < 0.03 * 0.3
+    # a tick count that matches the frames: 3 torque commands per tick, then 3 zeros to stop
+    tx = frames(log, "/can/tx")
+    torque = [f for f in tx if f[2] == TORQUE]
+    assert summary["frames"]["torque_commands"] == 3 * summary["ticks"]
+    assert len(torque) == 3 * summary["ticks"] + 3
+    assert sim_summary["torque_commands"] == len(torque)
+    assert [torque_of(f[3]) for f in torque[-3:]] == [0.0, 0.0, 0.0]
+
+
+def test_realtime_ten_seconds_tracks_without_fault(tmp_path, channel):
+    cfg_path = write_config(tmp_path)
+    sim = ProcessSim(channel, cfg_path)
+    code, summary, err = finish(start_daemon(channel, cfg_path, "--duration", 10, log=tmp_path / "rt.mcap"))
+    sim_summary = sim.stop()
+    assert code == 0, err
+    assert summary["state"] == "FINISHED"
+    assert summary["ticks"] + summary["skipped_ticks"] >= 9990
+    assert summary["time_to_converge_s"] is not None and summary["time_to_converge_s"] < 5.0
+    assert max(summary["final_position_error"]) < 0.01
+    assert max(summary["max_bound_violation"]) < 0.05 * 0.3
+    frames_ = summary["frames"]
+    assert frames_["tx"] >= 3 * summary["ticks"] and frames_["rx"] >= 2.9 * summary["ticks"]
+    assert frames_["invalid"] == 0 and frames_["dropped"] == 0
+    assert sim_summary["watchdog_trips"] == 0
+
+
+def test_simulator_death_brings_fault_within_the_data_age_limit(tmp_path, channel):
+    cfg_path = write_config(tmp_path)
+    log = tmp_path / "fault.mcap"
+    sim = ProcessSim(channel, cfg_path)
+    daemon = start_daemon(channel, cfg_path, "--duration", 20, log=log)
+    time.sleep(4.0)
+    sim.proc.send_signal(signal.SIGKILL)
+    sim.proc.communicate()
+    code, summary, err = finish(daemon)
+    assert code == 3, err
+    assert "encoder data of node" in summary["exit_reason"]
+    rx = frames(log, "/can/rx")
+    last_encoder = max(t for t, node, cmd, _ in rx if cmd == cs.EncoderEstimates.CMD)
+    fault = [t for t, level, name, _ in events(log) if level == "fault"][0]
+    limit = config_mod.load_file(cfg_path).daemon.max_encoder_age_s
+    # the data-age limit plus one tick, plus 5 ms of scheduling slack on a shared machine
+    assert (fault - last_encoder) / 1e9 <= limit + 0.001 + 0.005
+    tx = frames(log, "/can/tx")
+    after = [f for f in tx if f[0] >= last_encoder]
+    stops = [f for f in after if f[2] in (TORQUE, STATE)][-6:]
+    assert [torque_of(f[3]) for f in stops[:3]] == [0.0, 0.0, 0.0]
+    assert all(f[2] == STATE and struct.unpack("<I", f[3])[0] == cs.AxisState.IDLE for f in stops[3:])
+
+
+def test_sigterm_stops_cleanly(tmp_path, channel):
+    cfg_path = write_config(tmp_path)
+    log = tmp_path / "term.mcap"
+    sim = ProcessSim(channel, cfg_path)
+    daemon = start_daemon(channel, cfg_path, "--duration", 30, log=log)
+    time.sleep(3.0)
+    daemon.send_signal(signal.SIGTERM)
+    code, summary, err = finish(daemon)
+    sim.stop()
+    assert code == 0, err
+    assert summary["exit_reason"] == "stopped: SIGTERM"
+    tx = [f for f in frames(log, "/can/tx") if f[2] in (TORQUE, STATE)]
+    assert [torque_of(f[3]) for f in tx[-6:-3]] == [0.0, 0.0, 0.0]
+    assert [struct.unpack("<I", f[3])[0] for f in tx[-3:]] == [cs.AxisState.IDLE] * 3
+    reader = McapLog(log)
+    n = sum(1 for _ in reader.messages())
+    assert reader.finished and n > 0
+
+
+def test_sigkill_leaves_a_readable_log(tmp_path, channel):
+    """SIGKILL of the daemon and its logger together: the file ends at the last closed chunk."""
+    cfg_path = write_config(tmp_path)
+    log = tmp_path / "kill.mcap"
+    sim = ProcessSim(channel, cfg_path)
+    daemon = start_daemon(channel, cfg_path, "--duration", 30, log=log, start_new_session=True)
+    time.sleep(4.5)
+    os.killpg(daemon.pid, signal.SIGKILL)
+    daemon.communicate()
+    sim.stop()
+    reader = McapLog(log)
+    states = [m["t"] for _, _, m in reader.messages(topics=["/omr/state"])]
+    assert not reader.finished
+    assert states, reader.status()
+    run_time = 4.5 - 0.8  # start-up (interpreter, heartbeats, arming) is about 0.5-1 s
+    assert states[-1] >= run_time - 1.0 - 0.8  # at most about one second (a chunk) lost
+
+
+def test_daemon_killed_alone_its_logger_finishes_the_file(tmp_path, channel):
+    cfg_path = write_config(tmp_path)
+    log = tmp_path / "kill1.mcap"
+    sim = ProcessSim(channel, cfg_path)
+    daemon = start_daemon(channel, cfg_path, "--duration", 30, log=log)
+    time.sleep(3.0)
+    daemon.send_signal(signal.SIGKILL)
+    daemon.communicate()
+    sim.stop()
+    for _ in range(50):  # the logger finishes after the socket closes
+        reader = McapLog(log)
+        count = sum(1 for _ in reader.messages())
+        if reader.finished:
+            break
+        time.sleep(0.1)
+    assert reader.finished and count > 1000
+
+
+@pytest.mark.parametrize("extra, message", [
+    ("[daemon]\nrate_hz = 0.0\n", "rate_hz must be in"),
+    ("[controller]\nupper_bounds = [0.19, 0.25, 0.3]\n", "condition (14)"),
+    ("[daemon]\nunknown = 1\n", "unknown key 'unknown'"),
+])
+def test_invalid_config_is_refused_before_any_frame(tmp_path, channel, extra, message):
+    cfg_path = write_config(tmp_path, extra, base=False)
+    with can.Bus(interface="localcan", channel=channel) as sniffer:
+        code, summary, err = finish(start_daemon(channel, cfg_path, "--duration", 1))
+        assert code == 2 and summary is None
+        assert message in err and err.count("\n") == 1
+        assert sniffer.recv(0.3) is None
+
+
+def test_no_boards_is_a_clear_fault(tmp_path, channel):
+    cfg_path = write_config(tmp_path, "[daemon]\nstartup_timeout_s = 0.5\n")
+    start = time.monotonic()
+    code, summary, err = finish(start_daemon(channel, cfg_path, "--duration", 1, log=tmp_path / "none.mcap"))
+    assert code == 3 and time.monotonic() - start < 10
+    assert summary["exit_reason"] == "fault: no heartbeat from node(s) [0, 1, 2] within 0.5 s"
+    assert summary["ticks"] == 0

@@ -1,0 +1,96 @@
+"""systemd integration: the notify protocol over a real datagram socket, and the unit file."""
+
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from omr_rt import config as config_mod
+from omr_rt.sdnotify import Notifier
+
+from daemonrig import ROOT, finish, start_daemon, write_config
+from simhost import ProcessSim
+
+UNIT = ROOT / "systemd" / "omr-rt.service"
+
+
+def listen(path):
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind(str(path))
+    sock.settimeout(0.2)
+    return sock
+
+
+def collect(sock):
+    out = []
+    while True:
+        try:
+            out.append(sock.recv(4096).decode())
+        except (socket.timeout, BlockingIOError):
+            return out
+
+
+def test_notifier_path_and_abstract_and_absent(tmp_path):
+    sock = listen(tmp_path / "notify")
+    n = Notifier({"NOTIFY_SOCKET": str(tmp_path / "notify"), "WATCHDOG_USEC": "500000"})
+    n.ready("armed")
+    n.watchdog()
+    n.stopping()
+    assert collect(sock) == ["READY=1\nSTATUS=armed", "WATCHDOG=1", "STOPPING=1"]
+    assert n.watchdog_interval_s == 0.25
+    abstract = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    abstract.bind(f"\0omr-test-{os.getpid()}")
+    abstract.settimeout(0.2)
+    Notifier({"NOTIFY_SOCKET": f"@omr-test-{os.getpid()}"}).status("hello")
+    assert collect(abstract) == ["STATUS=hello"]
+    assert not Notifier({}).enabled and Notifier({"WATCHDOG_USEC": "1000", "WATCHDOG_PID": "1"}).watchdog_interval_s == 0
+    sock.close(), abstract.close()
+
+
+def test_daemon_speaks_the_notify_protocol(tmp_path, channel):
+    notify = listen(tmp_path / "notify")
+    cfg = write_config(tmp_path)
+    sim = ProcessSim(channel, cfg)
+    env = dict(os.environ, NOTIFY_SOCKET=str(tmp_path / "notify"), WATCHDOG_USEC="200000")
+    daemon = start_daemon(channel, cfg, "--duration", 3, log=tmp_path / "n.mcap", env=env)
+    messages = []
+    while daemon.poll() is None:
+        messages += collect(notify)
+    code, summary, err = finish(daemon)
+    messages += collect(notify)
+    sim.stop()
+    notify.close()
+    assert code == 0, err
+    ready = [i for i, m in enumerate(messages) if m.startswith("READY=1")]
+    assert len(ready) == 1
+    assert any(m.startswith("STATUS=ARMING") for m in messages[: ready[0]])
+    watchdogs = [m for m in messages[ready[0]:] if m == "WATCHDOG=1"]
+    assert 20 <= len(watchdogs) <= 32  # every 0.1 s (half of WatchdogSec) for 3 s
+    assert messages[-1].startswith("STOPPING=1")
+
+
+def test_unit_file_has_the_required_settings():
+    text = UNIT.read_text()
+    for line in ("Type=notify", "Restart=on-failure", "WatchdogSec=", "User=omr-rt", "NoNewPrivileges=yes",
+                 "ProtectSystem=strict", "ReadWritePaths=/var/log/omr-rt", "AmbientCapabilities=CAP_SYS_NICE",
+                 "KillMode=mixed"):
+        assert line in text, line
+    assert "root" not in text.split("[Service]")[1].split("User=")[1].splitlines()[0]
+    config = config_mod.load_file(ROOT / "config" / "robot.toml")
+    assert config.logging.folder == "/var/log/omr-rt" and config.can.interface == "socketcan"
+
+
+@pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="systemd-analyze is not installed")
+def test_systemd_analyze_verify(tmp_path):
+    exe = Path(sys.executable).with_name("omr-rt")
+    unit = tmp_path / "omr-rt.service"
+    unit.write_text(UNIT.read_text().replace("/opt/omr-rt/.venv/bin/omr-rt", str(exe)))
+    result = subprocess.run(["systemd-analyze", "verify", str(unit)], capture_output=True, text=True)
+    # verify exits 0 on unknown keys and bad values; it only warns, naming the file
+    problems = [line for line in result.stderr.splitlines() if "omr-rt.service" in line]
+    assert result.returncode == 0 and not problems, result.stderr
