@@ -258,6 +258,69 @@ def firmware_sim_cpu():
              "same, no host traffic", "-")]
 
 
+def _daemon_run(seconds: float, logging: bool, channel: str) -> dict:
+    """The daemon for ``seconds`` at 1 kHz against firmware-sim in real time, both as processes.
+
+    SCHED_FIFO 80, the loop pinned to CPU 1 and sleep-then-spin, where the system allows it
+    (the run's "warnings" say what it did not); the simulator on CPU 0.
+    """
+    import json
+    import os
+    import subprocess
+    import tempfile
+
+    folder = tempfile.mkdtemp(prefix="omr-bench-daemon-")
+    cfg = Path(folder) / "bench.toml"
+    cfg.write_text((ROOT / "config" / "omr.toml").read_text() + f"""
+[daemon]
+sched_fifo_priority = 80
+cpu_affinity = [1]
+spin_s = 0.0003
+
+[logging]
+enabled = {"true" if logging else "false"}
+folder = "{folder}"
+""")
+    pin = (lambda: os.sched_setaffinity(0, {0})) if (os.cpu_count() or 1) > 1 else None
+    sim = subprocess.Popen([sys.executable, "-m", "firmware_sim", "--config", str(cfg), "--interface", "localcan",
+                            "--channel", channel, "--json"], cwd=ROOT, stdout=subprocess.PIPE,
+                           preexec_fn=pin)
+    daemon = subprocess.run([sys.executable, "-m", "omr_rt.cli.main", "run", "--config", str(cfg),
+                             "--interface", "localcan", "--channel", channel, "--duration", str(seconds),
+                             "--json"], cwd=ROOT, capture_output=True, text=True)
+    sim.terminate()
+    sim.communicate(timeout=30)
+    if daemon.returncode != 0:
+        raise SystemExit(f"bench: daemon failed: {daemon.stderr.strip() or daemon.stdout[-400:]}")
+    return json.loads(daemon.stdout)
+
+
+@section
+def daemon():
+    _private_localcan()
+    seconds = 60.0
+    on = _daemon_run(seconds, True, "bench-on")
+    off = _daemon_run(seconds, False, "bench-off")
+    ticks = on["ticks"] + on["skipped_ticks"]
+    frames = on["frames"]
+    lost = frames["dropped"] + on["log_dropped_batches"]
+    rows = [
+        (f"daemon 1 kHz {seconds:g} s, logging on: deadline misses [%]", 100.0 * on["deadline_misses"] / ticks,
+         100.0 * off["deadline_misses"] / (off["ticks"] + off["skipped_ticks"]), "same, logging off", "<= 0.1"),
+        ("  wake-up lateness p99 [us]", on["wake_latency_us"]["p99"], off["wake_latency_us"]["p99"],
+         "same, logging off", "<= 100; on - off <= 20"),
+        ("  wake-up lateness max [us]", on["wake_latency_us"]["max"], off["wake_latency_us"]["max"],
+         "same, logging off", "-"),
+        ("  compute p50 [us]", on["compute_us"]["p50"], off["compute_us"]["p50"], "same, logging off", "-"),
+        ("  compute p99 [us]", on["compute_us"]["p99"], off["compute_us"]["p99"], "same, logging off", "<= 100"),
+        ("  skipped ticks (overruns)", on["skipped_ticks"], off["skipped_ticks"], "same, logging off", "-"),
+        ("  frames lost (bus drops + log batches)", lost, off["frames"]["dropped"], "same, logging off", "0"),
+    ]
+    if on["warnings"]:
+        rows.append(("  real-time set-up warnings", len(on["warnings"]), None, "; ".join(on["warnings"]), "-"))
+    return rows
+
+
 def main(names) -> int:
     rows = []
     for name in names or SECTIONS:

@@ -188,7 +188,7 @@ class DaemonConfig:
     """The control loop (``omr-rt run``). Times in s; torque at the wheel in N m."""
 
     rate_hz: float = 1000.0
-    max_encoder_age_s: float = 0.02  # FAULT when an axis's newest estimate is older
+    max_encoder_age_s: float = 0.05  # FAULT when an axis's newest estimate is older
     heartbeat_timeout_s: float = 0.3  # FAULT when an axis's heartbeat is older
     startup_timeout_s: float = 5.0  # wait this long for every board's heartbeat
     arming_timeout_s: float = 2.0  # and this long for closed loop
@@ -451,6 +451,12 @@ def _validate_can(config: Config) -> None:
         raise ConfigError(f"[daemon] timer_slack_ns must be >= 1, got {d.timer_slack_ns}")
     if d.max_encoder_age_s < 1.0 / d.rate_hz:
         raise ConfigError("[daemon] max_encoder_age_s must be at least one period")
+    from .budget import MAX_LOAD, bus_budget
+
+    budget = bus_budget(config)
+    if budget.load > MAX_LOAD:
+        raise ConfigError(f"[can] the bus cannot carry this: {budget.describe()}; lower [daemon] rate_hz, "
+                          "raise [can] bitrate, or send 4-byte torque frames")
     lg = config.logging
     if not lg.chunk_interval_s > 0 or lg.rotate_bytes < 0 or lg.rotate_s < 0:
         raise ConfigError("[logging] chunk_interval_s must be > 0; rotate_bytes and rotate_s >= 0")

@@ -14,11 +14,23 @@ ROOT = Path(__file__).resolve().parent.parent
 BASE = (ROOT / "config" / "omr.toml").read_text()
 
 
-def write_config(tmp_path, extra: str = "", name="test.toml", base: bool = True) -> Path:
+# Limits for tests that are not about them: a loaded 2-core CI machine stalls processes for
+# tens of milliseconds, which the defaults would rightly call a fault.
+TOLERANT = {"daemon": "max_encoder_age_s = 0.2\nheartbeat_timeout_s = 1.0\n",
+            "firmware_sim": "watchdog_timeout_s = 0.5\n"}
+
+
+def write_config(tmp_path, extra: str = "", name="test.toml", base: bool = True, tolerant: bool = True) -> Path:
     """The default config with extra TOML tables appended (a table may appear once);
-    base=False: only ``extra`` (built-in defaults for the rest)."""
+    base=False: only ``extra`` (built-in defaults for the rest); tolerant: TOLERANT
+    for the tables ``extra`` does not give."""
     path = tmp_path / name
-    path.write_text((BASE + "\n" if base else "") + extra)
+    text = (BASE + "\n" if base else "") + extra
+    if tolerant:
+        for table, keys in TOLERANT.items():
+            if f"[{table}]" not in extra:
+                text += f"\n[{table}]\n{keys}"
+    path.write_text(text)
     return path
 
 

@@ -143,8 +143,10 @@ def test_malformed_burst_is_counted_and_survived(channel):
             bad.append(can.Message(arbitration_id=0x00E, data=cs.SetInputTorque(float("inf")).encode(),
                                    is_extended_id=False))
             bad.append(can.Message(is_error_frame=True, arbitration_id=0x20000004, data=b"\0" * 8))
-        for msg in bad:
+        for k, msg in enumerate(bad):  # paced: a flood would overrun the board's receive buffer
             host.send(msg)
+            if k % 10 == 9:
+                time.sleep(0.002)
         request(host, 1, cs.Heartbeat.CMD)  # still answering?
         assert heartbeat_of(host, 1, timeout=2) is not None
         # NaN torques do not feed the watchdog: node 0 still trips

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from .. import config as config_mod
+from ..budget import WARN_LOAD, bus_budget
 from ..trajectories import check_condition_14, make_trajectory
 
 
@@ -17,12 +18,10 @@ def check(config) -> list[str]:
     t = config.trajectory
     check_condition_14(make_trajectory(t), config.controller, t.duration_s)
     lines = [f"condition (14) holds for {t.name} over {t.duration_s:g} s"]
-    for extra in CHECKS:
-        lines.extend(extra(config))
+    budget = bus_budget(config)
+    warn = "warning: " if budget.load > WARN_LOAD else ""
+    lines.append(f"{warn}{budget.describe()}" + (f"; above {WARN_LOAD:.0%}" if warn else ""))
     return lines
-
-
-CHECKS: list = []  # further checks (the CAN budget) register here
 
 
 def run(args) -> int:
