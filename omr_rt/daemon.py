@@ -21,12 +21,11 @@ instead of a deadline (paired with ``firmware-sim --lockstep``).
 from __future__ import annotations
 
 import gc
+import json
 import math
 import signal
 import time
 from dataclasses import dataclass, field
-
-import numpy as np
 
 from . import rt
 from .bus import open_bus
@@ -38,14 +37,13 @@ from .estimation import WheelOdometry
 from .hardware import OdriveAxes
 from .logread import run_metadata
 from .logproc import FLAG_ERROR, FLAG_EXTENDED, FLAG_RTR, LogClient
-from .metrics import SummaryAccumulator
 from .model import RobotModel
+from .runstats import RunStats
+from .replay import SUMMARY_METADATA
 from .sdnotify import Notifier
-from .timing import Histogram
 from .trajectories import Hold, check_condition_14, make_trajectory
 
 EXIT_OK, EXIT_FAULT = 0, 3
-SUMMARY_BLOCK = 1000  # ticks summarised at a time (numpy), once a second at 1 kHz
 
 
 @dataclass
@@ -57,14 +55,6 @@ class RunOptions:
     interface: str | None = None
     channel: str | None = None
     log: str | None = None  # explicit file; default: [logging] folder, named by start time
-
-
-@dataclass
-class Counters:
-    ticks: int = 0
-    deadline_misses: int = 0
-    skipped_ticks: int = 0
-    torque_commands: int = 0
 
 
 @dataclass
@@ -96,18 +86,14 @@ class Daemon:
         self.controller = make_controller(self.kind, self.model, config.controller)
         self.odometry = WheelOdometry(self.model, config.simulation.initial_pose)
         self.limit = d.torque_limit_nm
-        self.counters = Counters()
-        self.latency = Histogram()
-        self.compute = Histogram()
+        self.stats = RunStats(self.kind, self.trajectory_name, self.period,
+                              config.controller.lower_bounds, config.controller.upper_bounds)
         self.outcome = Outcome()
         self.stop_requested: str | None = None
         self.state = "STARTING"
         self.log: LogClient | None = None
         self.hw: OdriveAxes | None = None
         self.t0_wall = time.time()
-        self.summary_acc = SummaryAccumulator(self.kind, self.trajectory_name, self.period,
-                                              config.controller.lower_bounds, config.controller.upper_bounds)
-        self._block: list = []
         self.warnings: list[str] = []
 
     # -- events and logging --------------------------------------------------------
@@ -206,23 +192,14 @@ class Daemon:
         if not all(map(math.isfinite, q + qdot + tau)):
             raise ControlFault(f"NaN or infinity in state or command at t = {t:.3f} s")
         self.hw.write(tau)
-        self.counters.torque_commands += 3
+        self.stats.frames["torque_commands"] += 3
         if self.log is not None:
             self.log.add(("s", time.time_ns(), t, q, qdot, ref.q, ref.qdot, tau, out.tau_ct, out.tau_lv,
                           out.f, out.a))
-        block = self._block
-        block.append((t, q, qdot, ref.q, tau))
-        if len(block) >= SUMMARY_BLOCK:
-            self._summarise_block()
-
-    def _summarise_block(self) -> None:
-        if self._block:
-            t, q, qdot, qd, tau = zip(*self._block)
-            self.summary_acc.add(np.array(t), np.array(q), np.array(qdot), np.array(qd), np.array(tau))
-            self._block = []
+        self.stats.add_state(t, q, qdot, ref.q, tau)
 
     def _run_realtime(self) -> None:
-        hw, counters, period = self.hw, self.counters, self.period
+        hw, stats, period = self.hw, self.stats, self.period
         d = self.config.daemon
         fresh = lambda: all(time.monotonic() - a.encoder_time < d.max_encoder_age_s  # noqa: E731
                             for a in hw.axes.values())
@@ -241,22 +218,16 @@ class Daemon:
             rt.sleep_until(deadline, spin)
             wake = hw.read()
             lateness = wake - deadline
-            if lateness > period / 2:
-                counters.deadline_misses += 1
             self._tick(tick, wake)
             done = time.monotonic()
             compute = done - wake
-            self.latency.add(lateness * 1e6)
-            self.compute.add(compute * 1e6)
-            counters.ticks += 1
             # an overrun skips the ticks whose deadlines passed, it never bursts
             next_tick = tick + 1
-            behind = int((done - start) / period) - next_tick + 1
-            missed = max(0, behind)
+            missed = max(0, int((done - start) / period) - next_tick + 1)
+            stats.add_timing(lateness * 1e6, compute * 1e6, missed)
             if log is not None:
                 log.add(("t", time.time_ns(), tick, lateness * 1e6, compute * 1e6, missed))
                 log.flush()
-            counters.skipped_ticks += missed
             tick = next_tick + missed
             if self.stop_requested or (self.run_for is not None and tick * period >= self.run_for - 1e-9):
                 return
@@ -265,12 +236,12 @@ class Daemon:
                 next_watchdog = done + watchdog_every
             if done >= next_status:
                 if next_status:
-                    self.notifier.status(f"RUNNING t={tick * period:.1f}s ticks={counters.ticks} "
-                                         f"misses={counters.deadline_misses}")
+                    self.notifier.status(f"RUNNING t={tick * period:.1f}s ticks={stats.ticks} "
+                                         f"misses={stats.deadline_misses}")
                 next_status = done + d.status_interval_s
 
     def _run_lockstep(self) -> None:
-        hw, counters, period = self.hw, self.counters, self.period
+        hw, period = self.hw, self.period
         timeout = self.config.daemon.lockstep_timeout_s
         axes = list(hw.axes.values())
         seen = [a.encoder_count for a in axes]
@@ -290,9 +261,7 @@ class Daemon:
             wake = time.monotonic()
             self._tick(tick, wake)
             compute = time.monotonic() - wake
-            self.compute.add(compute * 1e6)
-            self.latency.add(0.0)
-            counters.ticks += 1
+            self.stats.add_timing(0.0, compute * 1e6, 0)
             if self.log is not None:
                 self.log.add(("t", time.time_ns(), tick, 0.0, compute * 1e6, 0))
                 self.log.flush()
@@ -345,10 +314,12 @@ class Daemon:
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
             self.notifier.stopping(self.outcome.exit_reason)
+            summary = self.summary(interface, channel)
             if self.log is not None:
+                self.log.add(("m", SUMMARY_METADATA, {"json": json.dumps(summary)}))
                 self.log.close()
             self.notifier.close()
-        return self.summary(interface, channel)
+        return summary
 
     def _run_phases(self) -> None:
         d = self.config.daemon
@@ -400,28 +371,17 @@ class Daemon:
     # -- the summary ---------------------------------------------------------------------
 
     def summary(self, interface: str, channel: str) -> dict:
-        self._summarise_block()
-        try:
-            result = self.summary_acc.result()
-        except ValueError:  # no tick ran
-            result = {"controller": self.kind, "trajectory": self.trajectory_name}
         hw = self.hw
-        result.update({
-            "ticks": self.counters.ticks,
-            "deadline_misses": self.counters.deadline_misses,
-            "skipped_ticks": self.counters.skipped_ticks,
-            "wake_latency_us": self.latency.summary(),
-            "compute_us": self.compute.summary(),
-            "frames": {"rx": hw.rx if hw else 0, "tx": hw.tx if hw else 0,
-                       "invalid": hw.invalid if hw else 0, "dropped": hw.frames_dropped if hw else 0,
-                       "torque_commands": self.counters.torque_commands},
-            "log": str(self.log.first_path) if self.log else None,
-            "log_dropped_batches": self.log.dropped_batches if self.log else 0,
-            "bus": f"{interface}:{channel}",
-            "mode": "lockstep" if self.options.lockstep else "realtime",
-            "state": self.state,
-            "exit_reason": self.outcome.exit_reason,
-            "exit_code": self.outcome.exit_code,
-            "warnings": self.warnings,
-        })
-        return result
+        if hw is not None:
+            self.stats.frames.update(rx=hw.rx, tx=hw.tx, invalid=hw.invalid, dropped=hw.frames_dropped)
+        return self.stats.result(
+            log=str(self.log.first_path) if self.log else None,
+            log_dropped_batches=self.log.dropped_batches if self.log else 0,
+            bus=f"{interface}:{channel}",
+            mode="lockstep" if self.options.lockstep else "realtime",
+            state=self.state,
+            exit_reason=self.outcome.exit_reason,
+            exit_code=self.outcome.exit_code,
+            warnings=self.warnings,
+            bitrate=self.config.can.bitrate,
+        )

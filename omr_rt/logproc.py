@@ -13,6 +13,7 @@ Records (tuples, pickled per batch):
   ("s", wall_ns, t, q, qdot, q_d, qdot_d, tau, tau_ct, tau_lv, f, a)  a control step
   ("t", wall_ns, tick, wake_latency_us, compute_us, missed)  loop timing
   ("e", wall_ns, t, level, event, detail)  a lifecycle event or fault
+  ("m", name, {key: text})  a metadata record (the run's final summary)
 """
 
 from __future__ import annotations
@@ -89,6 +90,8 @@ def write_records(writer: LogWriter, records) -> None:
         elif kind == "e":
             _, wall_ns, t, level, event, detail = rec
             add("/omr/events", wall_ns, {"t": t, "level": level, "event": event, "detail": detail})
+        elif kind == "m":
+            writer.add_metadata(rec[1], rec[2])
 
 
 def logger_main(sock: socket.socket, files_args: tuple) -> int:

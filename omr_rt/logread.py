@@ -18,6 +18,7 @@ from .errors import LogError
 from .record import STATE_FIELDS, RecordBuilder, RunRecord
 
 RUN_METADATA = "omr_rt.run"
+MAGIC = b"\x89MCAP0\r\n"
 
 
 class McapLog:
@@ -29,6 +30,10 @@ class McapLog:
             self._stream = open(self.path, "rb")
         except OSError as exc:
             raise LogError(f"cannot read log {self.path}: {exc.strerror}") from exc
+        if self._stream.read(len(MAGIC)) != MAGIC:
+            self._stream.close()
+            raise LogError(f"{self.path}: not an MCAP file")
+        self._stream.seek(0)
         self.channels: dict[int, str] = {}
         self.metadata: dict[str, dict] = {}
         self.recovered = 0
@@ -52,9 +57,6 @@ class McapLog:
                 elif isinstance(record, Footer):
                     self.finished = True
         except Exception as exc:  # a truncated or damaged file: keep what was complete
-            if not self.recovered and not self.channels:
-                self._stream.close()
-                raise LogError(f"{self.path}: not an MCAP file or damaged at the start ({exc})") from exc
             self.error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
         finally:
             self._stream.close()
