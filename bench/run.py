@@ -321,6 +321,56 @@ def daemon():
     return rows
 
 
+_READ_OURS = """
+import resource, sys, time
+from omr_rt.replay import report
+start = time.perf_counter()
+summary = report(sys.argv[1])
+elapsed = time.perf_counter() - start
+print(summary["recovered_messages"], elapsed, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+"""
+_READ_BASELINE = """
+import json, resource, sys, time
+from mcap.reader import make_reader
+start = time.perf_counter()
+n = 0
+with open(sys.argv[1], "rb") as fh:
+    for schema, channel, message in make_reader(fh).iter_messages():
+        json.loads(message.data)
+        n += 1
+elapsed = time.perf_counter() - start
+print(n, elapsed, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+"""
+
+
+@section
+def replay():
+    """Replay report of a synthetic 1 kHz log (an hour by default; OMR_BENCH_REPLAY_S to change)."""
+    import os
+    import subprocess
+    import tempfile
+
+    seconds = float(os.environ.get("OMR_BENCH_REPLAY_S", "3600"))
+    path = Path(tempfile.gettempdir()) / f"omr-bench-replay-{int(seconds)}s.mcap"
+    if not path.exists():  # kept between runs: writing an hour takes minutes
+        subprocess.run([sys.executable, str(ROOT / "bench" / "synth_log.py"), str(path) + ".tmp", str(seconds)],
+                       check=True)
+        os.replace(str(path) + ".tmp", path)
+
+    def measure(script):
+        out = subprocess.run([sys.executable, "-c", script, str(path)], cwd=ROOT, capture_output=True,
+                             text=True, check=True).stdout.split()
+        count, elapsed, rss_kib = int(out[0]), float(out[1]), int(out[2])
+        return count / elapsed, rss_kib / 1024.0
+
+    ours_rate, ours_mem = measure(_READ_OURS)
+    base_rate, base_mem = measure(_READ_BASELINE)
+    label = f"{seconds / 3600:g} h" if seconds >= 3600 else f"{seconds:g} s"
+    return [(f"replay report, {label} at 1 kHz: messages/s", ours_rate, base_rate,
+             "mcap make_reader loop + json.loads", ">= 200000"),
+            ("  peak memory [MB]", ours_mem, base_mem, "mcap make_reader loop + json.loads", "<= 300")]
+
+
 def main(names) -> int:
     rows = []
     for name in names or SECTIONS:
@@ -329,10 +379,10 @@ def main(names) -> int:
             return 2
         print(f"... {name}", file=sys.stderr, flush=True)
         rows.extend(SECTIONS[name]())
-    header = ("figure", "ours (median)", "baseline (median)", "ratio", "baseline", "target")
+    header = ("figure", "ours (median)", "baseline (median)", "ours/baseline", "baseline", "target")
     table = [header]
     for figure, value, base, base_name, target in rows:
-        ratio = f"{base / value:.1f}x" if base and value else "-"
+        ratio = f"{value / base:.2f}" if base and value else "-"
         fmt = lambda x: "-" if x is None else (f"{x:.3g}" if isinstance(x, float) else str(x))  # noqa: E731
         table.append((figure, fmt(value), fmt(base), ratio, base_name, target))
     widths = [max(len(r[i]) for r in table) for i in range(len(header))]

@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import orjson
 from mcap.writer import CompressionType, Writer
 
 from .errors import LogError
@@ -80,7 +81,7 @@ CHANNELS = {
     "/omr/timing": TIMING_SCHEMA,
     "/omr/events": EVENT_SCHEMA,
 }
-_dumps = json.JSONEncoder(separators=(",", ":"), allow_nan=True).encode
+_dumps = orjson.dumps  # compact, valid JSON (NaN becomes null), several times faster than json
 
 
 def frame_message(timestamp: float, arbitration_id: int, data: bytes, is_rtr=False,
@@ -127,7 +128,7 @@ class LogWriter:
         self.finished = False
 
     def add(self, topic: str, log_time_ns: int, message: dict) -> None:
-        self.add_encoded(topic, log_time_ns, _dumps(message).encode())
+        self.add_encoded(topic, log_time_ns, _dumps(message))
 
     def add_encoded(self, topic: str, log_time_ns: int, data: bytes) -> None:
         channel = self._channels[topic]
