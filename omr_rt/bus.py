@@ -7,6 +7,8 @@ virtual inside one process, or any other python-can interface.
 
 from __future__ import annotations
 
+import socket
+
 import can
 
 from .errors import BusError
@@ -17,12 +19,34 @@ def open_bus(interface: str, channel: str, bitrate: int | None = None, **kwargs)
     if bitrate and interface not in ("socketcan", "localcan", "virtual"):
         options["bitrate"] = bitrate  # socketcan takes its bitrate from `ip link`
     try:
-        return can.Bus(interface=interface, channel=channel, **options)
+        bus = can.Bus(interface=interface, channel=channel, **options)
     except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as exc:
         hint = ""
         if interface == "socketcan":
             hint = " (is the interface up? see `make vcan` in the README)"
         raise BusError(f"cannot open CAN bus {interface}:{channel}: {exc}{hint}") from exc
+    if interface == "socketcan":
+        _enlarge_receive_buffer(bus)
+    return bus
+
+
+SOCKETCAN_RCVBUF = 1 << 20  # ~ 4000 frames: rides out a stall of seconds at the demo's traffic
+
+
+def _enlarge_receive_buffer(bus) -> None:
+    """A full SocketCAN receive buffer drops frames silently; ask for a larger one
+    (the kernel caps it at net.core.rmem_max unless we may force it)."""
+    sock = getattr(bus, "socket", None)
+    if sock is None:
+        return
+    for option in (getattr(socket, "SO_RCVBUFFORCE", None), socket.SO_RCVBUF):
+        if option is None:
+            continue
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, option, SOCKETCAN_RCVBUF)
+            return
+        except OSError:
+            continue
 
 
 def socketcan_available(channel: str = "vcan0") -> bool:
