@@ -9,8 +9,9 @@ import sys
 
 from omr_rt import config as config_mod
 from omr_rt.bus import open_bus
-from omr_rt.errors import OmrError
+from omr_rt.errors import ConfigError, OmrError
 
+from .faults import parse_fault
 from .process import Simulator
 
 
@@ -21,6 +22,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--channel", help="python-can channel (default: [can] channel)")
     p.add_argument("--lockstep", action="store_true", help="advance one step per full set of torques")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S s of simulated time")
+    p.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                   help="inject a fault, e.g. stall:node=1,at=2.0 (repeatable; see the README)")
     p.add_argument("--json", action="store_true", help="print the exit summary as JSON")
     p.add_argument("--debug", action="store_true", help="show tracebacks")
     return p
@@ -32,13 +35,16 @@ def main(argv=None) -> int:
         config = config_mod.load(args.config)
         interface = args.interface or config.can.interface
         channel = args.channel or config.can.channel
+        faults = [parse_fault(spec) for spec in [*config.firmware_sim.faults, *args.fault]]
+        if args.lockstep and any(f.kind == "delay" for f in faults):
+            raise ConfigError("fault delay needs real time (lockstep has no clock to delay by)")
         bus = open_bus(interface, channel, config.can.bitrate)
     except OmrError as exc:
         if args.debug:
             raise
         print(f"firmware-sim: error: {exc}", file=sys.stderr)
         return exc.exit_code
-    sim = Simulator(config, bus)
+    sim = Simulator(config, bus, faults)
 
     def stop(signum, frame):
         sim.stopping = True

@@ -14,6 +14,7 @@ stands still). No wall clock enters, so two runs give the same bytes.
 
 from __future__ import annotations
 
+import heapq
 import time
 
 import can
@@ -23,15 +24,19 @@ from omr_rt.config import Config
 from omr_rt.model import RobotModel
 from omr_rt.rt import set_timer_slack, sleep_until
 
-from .board import Boards
+from .board import Axis, Boards
+from .faults import FaultInjector
 from .plant import Plant
 
 FIRMWARE_TICK_S = 0.001
 
 
 class Simulator:
-    def __init__(self, config: Config, bus: can.BusABC):
+    def __init__(self, config: Config, bus: can.BusABC, faults=()):
         self.config = config
+        self.injector = FaultInjector(faults)
+        self.delayed: list = []  # (due, seq, frame id, data) of delayed encoder frames
+        self.now = 0.0
         self.bus = bus
         sim = config.firmware_sim
         self.node_ids = tuple(config.can.node_ids)
@@ -44,15 +49,51 @@ class Simulator:
 
     # -- frames ------------------------------------------------------------------
 
-    def send(self, node: int, message) -> None:
-        if message == "encoder":
-            message = cs.EncoderEstimates(*self.plant.encoder_estimate(self.node_ids.index(node)))
-        frame_id, data = cs.encode(node, message)
+    def send_raw(self, frame_id: int, data: bytes) -> None:
         try:
             self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
             self.boards.counters.frames_out += 1
         except can.CanError:
             self.send_errors += 1
+
+    def send(self, node: int, message) -> None:
+        if self.injector.silent(node, self.now):
+            return  # stalled or rebooting: the node sends nothing
+        if message == "encoder":
+            pos, vel = self.plant.encoder_estimate(self.node_ids.index(node))
+            frame_id, data = cs.encode(node, cs.EncoderEstimates(pos, vel))
+            for offset in self.injector.spoofs(node, self.now):  # a second board with this node id
+                self.send_raw(frame_id, cs.EncoderEstimates(pos + offset, vel).encode())
+            decided = self.injector.encoder_frame(node, data, self.now)
+            if decided is None:
+                return
+            delay, data = decided
+            if delay > 0:
+                heapq.heappush(self.delayed, (self.now + delay, len(self.delayed), frame_id, data))
+                return
+            self.send_raw(frame_id, data)
+            return
+        self.send_raw(*cs.encode(node, message))
+
+    def apply_faults(self, now: float, dt: float) -> None:
+        """One-shot faults, reboots ending, babble and delayed frames due at ``now``."""
+        injector = self.injector
+        for kind, node, code in injector.due_events(now):
+            nodes = self.node_ids if node is None else (node,)
+            for n in nodes:
+                if kind == "axis-error":
+                    self.boards.axes[n].disarm(code)
+                else:  # reboot: power lost; the silence is injector.silent()
+                    self.boards.axes[n] = Axis(n, self.boards.axes[n].torque_limit_nm,
+                                               self.boards.axes[n].watchdog_timeout_s)
+                self.boards.state_changed.add(n)
+        for node in injector.reboot_ends(now):
+            self.send_heartbeats(self.node_ids if node is None else (node,))  # booted: IDLE
+        for frame_id, data in injector.babble(now, dt):
+            self.send_raw(frame_id, data)
+        while self.delayed and self.delayed[0][0] <= now:
+            _, _, frame_id, data = heapq.heappop(self.delayed)
+            self.send_raw(frame_id, data)
 
     def receive(self, msg: can.Message, now: float) -> None:
         for node, answer in self.boards.handle(msg.arbitration_id | (0x800 if msg.is_extended_id else 0),
@@ -79,14 +120,16 @@ class Simulator:
         self.send_heartbeats(self.node_ids)
         while not self.stopping:
             now = time.monotonic() - start
+            self.now = now
             if duration_s is not None and now >= duration_s:
                 break
             while True:
                 msg = self.bus.recv(0.0)
                 if msg is None:
                     break
-                self.receive(msg, now)
+                self.receive(msg, now)  # a stalled node still listens; it only stops sending
             self.boards.run_watchdogs(now)
+            self.apply_faults(now, FIRMWARE_TICK_S)
             due = int(now / FIRMWARE_TICK_S)  # firmware ticks that wall time has reached
             if due > tick:
                 self.plant.advance(self.boards.motor_torques(), (due - tick) * FIRMWARE_TICK_S)
@@ -107,6 +150,7 @@ class Simulator:
         self.send_heartbeats(self.node_ids)
         while not self.stopping:
             now = steps * step
+            self.now = now
             if duration_s is not None and now >= duration_s:
                 break
             msg = self.bus.recv(0.1)
@@ -121,6 +165,8 @@ class Simulator:
                 boards.torque_seen.clear()
                 self.plant.advance(boards.motor_torques(), step)
                 steps += 1
+                self.now = steps * step
+                self.apply_faults(self.now, step)
                 fired = boards.run_watchdogs(steps * step)
                 boards.state_changed.difference_update(fired)
                 self.send_encoders()
@@ -135,4 +181,6 @@ class Simulator:
             "pose": [round(v, 6) for v in self.plant.q],
             "axis_states": {str(n): a.state for n, a in self.boards.axes.items()},
             "axis_errors": {str(n): a.errors for n, a in self.boards.axes.items()},
+            "faults": [f.describe() for f in self.injector.faults],
+            "fault_actions": {k: v for k, v in self.injector.counts.items() if v},
         }

@@ -181,6 +181,7 @@ class FirmwareSimConfig:
     velocity_noise_rev_s: float = 0.0  # std dev of velocity estimate noise
     viscous_friction_nm_s_per_rad: float = 0.0  # at the wheel
     seed: int = 1
+    faults: list[str] = field(default_factory=list)  # fault specs, as firmware-sim --fault (README)
 
 
 @dataclass(frozen=True)
@@ -194,6 +195,9 @@ class DaemonConfig:
     arming_timeout_s: float = 2.0  # and this long for closed loop
     lockstep_timeout_s: float = 2.0  # lockstep: wait this long for a tick's estimates
     torque_limit_nm: float = 15.0  # commands are clamped to +-this
+    max_wheel_speed_rad_s: float = 200.0  # faster estimates are implausible: rejected
+    max_inconsistent_per_s: int = 20  # FAULT above this many inconsistent estimates of a node in 1 s
+    max_encoder_loss: float = 0.5  # FAULT when this fraction of ticks (over ~1 s) lacks fresh data
     sched_fifo_priority: int = 0  # 1-99 asks for SCHED_FIFO; 0 leaves SCHED_OTHER
     cpu_affinity: list[int] = field(default_factory=list)  # e.g. [1]; empty: any CPU
     lock_memory: bool = False  # mlockall
@@ -440,13 +444,16 @@ def _validate_can(config: Config) -> None:
     if not 1.0 <= d.rate_hz <= 10_000.0:
         raise ConfigError(f"[daemon] rate_hz must be in 1..10000, got {d.rate_hz}")
     for key in ("max_encoder_age_s", "heartbeat_timeout_s", "startup_timeout_s", "arming_timeout_s",
-                "lockstep_timeout_s", "torque_limit_nm", "status_interval_s"):
+                "lockstep_timeout_s", "torque_limit_nm", "status_interval_s", "max_wheel_speed_rad_s",
+                "max_inconsistent_per_s"):
         if not getattr(d, key) > 0:
             raise ConfigError(f"[daemon] {key} must be > 0, got {getattr(d, key)}")
     if not 0 <= d.sched_fifo_priority <= 99:
         raise ConfigError(f"[daemon] sched_fifo_priority must be 0 (off) or 1..99, got {d.sched_fifo_priority}")
     if d.spin_s < 0 or d.spin_s >= 1.0 / d.rate_hz:
         raise ConfigError(f"[daemon] spin_s must be >= 0 and below one period, got {d.spin_s}")
+    if not 0 < d.max_encoder_loss <= 1:
+        raise ConfigError(f"[daemon] max_encoder_loss is a fraction in (0, 1], got {d.max_encoder_loss}")
     if d.timer_slack_ns < 1:
         raise ConfigError(f"[daemon] timer_slack_ns must be >= 1, got {d.timer_slack_ns}")
     if d.max_encoder_age_s < 1.0 / d.rate_hz:

@@ -94,6 +94,11 @@ class Daemon:
         self.log: LogClient | None = None
         self.hw: OdriveAxes | None = None
         self.t0_wall = time.time()
+        self._last_counts: list = []
+        self.stale_ticks = 0
+        self.loss = 0.0  # running fraction of encoder estimates lost
+        boards = config.firmware_sim.encoder_period_s or self.period
+        self._expected_per_tick = len(config.can.node_ids) * self.period / boards
         self.warnings: list[str] = []
 
     # -- events and logging --------------------------------------------------------
@@ -178,6 +183,23 @@ class Daemon:
             hb_age = now - axis.heartbeat_time
             if ages and hb_age > d.heartbeat_timeout_s:
                 raise ControlFault(f"no heartbeat from node {axis.node_id} for {hb_age * 1e3:.0f} ms")
+            times = axis.inconsistent_times
+            if len(times) > d.max_inconsistent_per_s and now - times[-1 - d.max_inconsistent_per_s] < 1.0:
+                raise ControlFault(f"inconsistent encoder data on node {axis.node_id}: more than "
+                                   f"{d.max_inconsistent_per_s} estimates in 1 s did not fit its motion "
+                                   "(a second board with this node id, or a corrupt link)")
+        if ages:  # sporadic loss rides through; sustained loss below the age limit does not
+            counts = [a.encoder_count for a in self.hw.axes.values()]
+            if self._last_counts:
+                new = sum(counts) - sum(self._last_counts)
+                self.stale_ticks += any(c == p for c, p in zip(counts, self._last_counts))
+                # frames received against frames due, averaged over about a second: late
+                # frames (jitter) make up for their tick, lost ones do not
+                self.loss += (1.0 - new / self._expected_per_tick - self.loss) * self.period
+                if self.loss > d.max_encoder_loss:
+                    raise ControlFault(f"encoder loss {self.loss:.0%} of estimates over the last second "
+                                       f"(limit {d.max_encoder_loss:.0%})")
+            self._last_counts = counts
 
     def _tick(self, tick: int, now: float) -> None:
         """One read -> update -> write, after hw.read(). Real-time path."""
@@ -293,7 +315,8 @@ class Daemon:
             for warning in self.warnings:
                 self.event("warning", "realtime", warning)
             bus = open_bus(interface, channel, cfg.can.bitrate)
-            self.hw = OdriveAxes(bus, cfg.can, tap=self._tap)
+            self.hw = OdriveAxes(bus, cfg.can, tap=self._tap, max_wheel_speed_rad_s=d.max_wheel_speed_rad_s,
+                                 encoder_period_s=min(self.period, cfg.firmware_sim.encoder_period_s or 1.0))
             self.event("info", "starting", f"bus {interface}:{channel}, controller {self.kind}, "
                                            f"trajectory {self.trajectory_name}, "
                                            f"{'lockstep' if self.options.lockstep else f'{d.rate_hz:g} Hz'}")
@@ -373,7 +396,8 @@ class Daemon:
     def summary(self, interface: str, channel: str) -> dict:
         hw = self.hw
         if hw is not None:
-            self.stats.frames.update(rx=hw.rx, tx=hw.tx, invalid=hw.invalid, dropped=hw.frames_dropped)
+            self.stats.frames.update(rx=hw.rx, tx=hw.tx, invalid=hw.invalid, dropped=hw.frames_dropped,
+                                     foreign=hw.foreign, inconsistent=hw.inconsistent)
         return self.stats.result(
             log=str(self.log.first_path) if self.log else None,
             log_dropped_batches=self.log.dropped_batches if self.log else 0,
@@ -384,4 +408,5 @@ class Daemon:
             exit_code=self.outcome.exit_code,
             warnings=self.warnings,
             bitrate=self.config.can.bitrate,
+            stale_ticks=self.stale_ticks,
         )

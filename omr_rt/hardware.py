@@ -14,9 +14,10 @@ they allocate only the frames themselves.
 
 from __future__ import annotations
 
+import collections
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import can
 
@@ -40,11 +41,31 @@ class AxisFeedback:
     axis_state: int = cs.AxisState.UNDEFINED
     axis_error: int = 0
     heartbeat_time: float = -math.inf
+    # the estimate checks: last accepted and last received (pos [rev], vel [rev/s], time)
+    accepted: tuple | None = None
+    received: tuple | None = None
+    inconsistent: int = 0
+    inconsistent_times: collections.deque = field(default_factory=lambda: collections.deque(maxlen=256))
+
+
+def _fits(previous, pos: float, vel: float, now: float, min_dt: float) -> bool:
+    """Does (pos, vel) continue ``previous`` (pos, vel, time)? Positions in rev at the motor.
+
+    The frames' spacing is taken from their receive times, but never below the
+    boards' period (frames queued behind a stall arrive together)."""
+    p0, v0, t0 = previous
+    dt = max(now - t0, min_dt)
+    expected = p0 + 0.5 * (v0 + vel) * dt
+    tolerance = 0.005 + 0.25 * (abs(v0) + abs(vel)) * dt
+    return abs(pos - expected) <= tolerance
 
 
 class OdriveAxes:
-    def __init__(self, bus: can.BusABC, cfg: CanConfig, tap=None, clock=time.monotonic):
+    def __init__(self, bus: can.BusABC, cfg: CanConfig, tap=None, clock=time.monotonic,
+                 max_wheel_speed_rad_s: float = math.inf, encoder_period_s: float = 0.001):
         self.bus = bus
+        self.max_speed_rev_s = max_wheel_speed_rad_s * cfg.gear_ratio / (2 * math.pi)
+        self.encoder_period_s = encoder_period_s
         self.cfg = cfg
         self.units = cs.WheelUnits(cfg.gear_ratio)
         self.node_ids = tuple(cfg.node_ids)
@@ -52,7 +73,7 @@ class OdriveAxes:
         self._index = {n: i for i, n in enumerate(self.node_ids)}
         self.tap = tap or (lambda direction, msg: None)
         self.clock = clock
-        self.rx = self.tx = self.invalid = self.foreign = 0
+        self.rx = self.tx = self.invalid = self.foreign = self.inconsistent = 0
         self.send_errors = 0
         pad = b"\0" * (cfg.torque_frame_bytes - 4)
         self._torque_pad = pad
@@ -87,9 +108,19 @@ class OdriveAxes:
                 self.invalid += 1
                 return
             pos, vel = _ENCODER_LAYOUT.unpack_from(data)
-            if not (math.isfinite(pos) and math.isfinite(vel)):
+            if not (math.isfinite(pos) and math.isfinite(vel)) or abs(vel) > self.max_speed_rev_s:
                 self.invalid += 1
                 return
+            # accept what continues the last accepted estimate, or the last received one (a
+            # real jump after a gap); reject the rest: a corrupt frame, or a second source
+            previous, axis.received = axis.received, (pos, vel, now)
+            if axis.accepted is not None and not _fits(axis.accepted, pos, vel, now, self.encoder_period_s) \
+                    and (previous is None or not _fits(previous, pos, vel, now, self.encoder_period_s)):
+                axis.inconsistent += 1
+                axis.inconsistent_times.append(now)
+                self.inconsistent += 1
+                return
+            axis.accepted = (pos, vel, now)
             axis.wheel_angle_rad = self.units.wheel_angle(pos)
             axis.wheel_speed_rad_s = self.units.wheel_speed(vel)
             axis.encoder_time = now

@@ -48,7 +48,8 @@ def report(path, bitrate: int | None = None) -> dict:
     log = McapLog(path)
     stats = None
     by_id = {"rx": Counter(), "tx": Counter()}
-    invalid = 0
+    invalid = foreign = 0
+    nodes = None
     bits = 0
     first_stamp = last_stamp = None
     events, faults = [], []
@@ -57,6 +58,7 @@ def report(path, bitrate: int | None = None) -> dict:
         if stats is None:  # the run metadata precedes every message
             info = _run_info(log)
             stats = RunStats(info["controller"], info["trajectory"], info["dt_s"], info["lower"], info["upper"])
+            nodes = set(_stored_config(log).can.node_ids)
         if topic == "/omr/state":
             stats.add_state(msg["t"], tuple(msg["q"]), tuple(msg["qdot"]), tuple(msg["q_d"]), tuple(msg["tau"]))
             # a step's commands are the torque frames just before its state (not arming's zeros)
@@ -74,11 +76,14 @@ def report(path, bitrate: int | None = None) -> dict:
             stamp = msg["timestamp"]
             first_stamp = stamp if first_stamp is None else min(first_stamp, stamp)
             last_stamp = stamp if last_stamp is None else max(last_stamp, stamp)
-            if direction == "rx" and not (msg["is_rtr"] or msg["is_error"]):
-                try:
-                    cs.decode(msg["id"], bytes(msg["data"]))
-                except ProtocolError:
-                    invalid += 1
+            if direction == "rx":  # counted as the daemon's hardware layer counts them
+                if msg["is_rtr"] or msg["is_error"] or msg["is_extended"] or (msg["id"] >> 5) not in nodes:
+                    foreign += 1
+                else:
+                    try:
+                        cs.decode(msg["id"], bytes(msg["data"]))
+                    except ProtocolError:
+                        invalid += 1
         elif topic == "/omr/events":
             events.append({"t": round(msg["t"], 6), "level": msg["level"], "event": msg["event"],
                            "detail": msg["detail"]})
@@ -90,7 +95,10 @@ def report(path, bitrate: int | None = None) -> dict:
     if SUMMARY_METADATA in log.metadata:
         recorded = json.loads(log.metadata[SUMMARY_METADATA].get("json", "{}"))
     stats.frames["invalid"] = invalid
+    stats.frames["foreign"] = foreign
+    # these two only the daemon could see (its bus's drops; estimates judged at its receive times)
     stats.frames["dropped"] = recorded.get("frames", {}).get("dropped", 0)
+    stats.frames["inconsistent"] = recorded.get("frames", {}).get("inconsistent", 0)
     span = (last_stamp - first_stamp) if first_stamp is not None and last_stamp > first_stamp else 0.0
     rate = bitrate or recorded.get("bitrate") or _bitrate_of(log)
     exit_reason = recorded.get("exit_reason") or (f"fault: {faults[-1]}" if faults else
@@ -116,12 +124,17 @@ def report(path, bitrate: int | None = None) -> dict:
     )
 
 
-def _bitrate_of(log: McapLog) -> int:
+def _stored_config(log: McapLog) -> config_mod.Config:
+    """The log's stored config, or the defaults (a file from can.logger has none)."""
     text = log.metadata.get("omr_rt.config", {}).get("toml", "")
     try:
-        return config_mod.load_string(text, "<log>").can.bitrate if text else 1_000_000
+        return config_mod.load_string(text, "<log>") if text else config_mod.from_dict({})
     except Exception:
-        return 1_000_000
+        return config_mod.from_dict({})
+
+
+def _bitrate_of(log: McapLog) -> int:
+    return _stored_config(log).can.bitrate
 
 
 # -- controller re-run -----------------------------------------------------------

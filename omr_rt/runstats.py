@@ -21,7 +21,8 @@ class RunStats:
         self.latency = Histogram()
         self.compute = Histogram()
         self.ticks = self.deadline_misses = self.skipped_ticks = 0
-        self.frames = {"rx": 0, "tx": 0, "invalid": 0, "dropped": 0, "torque_commands": 0}
+        self.frames = {"rx": 0, "tx": 0, "invalid": 0, "dropped": 0, "torque_commands": 0, "foreign": 0,
+                       "inconsistent": 0}
         self._block: list = []
 
     def add_timing(self, wake_latency_us: float, compute_us: float, missed: int) -> None:
