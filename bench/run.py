@@ -258,7 +258,7 @@ def firmware_sim_cpu():
              "same, no host traffic", "-")]
 
 
-def _daemon_run(seconds: float, logging: bool, channel: str) -> dict:
+def _daemon_run(seconds: float, logging: bool, channel: str, burners: int = 0) -> dict:
     """The daemon for ``seconds`` at 1 kHz against firmware-sim in real time, both as processes.
 
     SCHED_FIFO 80, the loop pinned to CPU 1 and sleep-then-spin, where the system allows it
@@ -282,6 +282,7 @@ enabled = {"true" if logging else "false"}
 folder = "{folder}"
 """)
     pin = (lambda: os.sched_setaffinity(0, {0})) if (os.cpu_count() or 1) > 1 else None
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(burners)]
     sim = subprocess.Popen([sys.executable, "-m", "firmware_sim", "--config", str(cfg), "--interface", "localcan",
                             "--channel", channel, "--json"], cwd=ROOT, stdout=subprocess.PIPE,
                            preexec_fn=pin)
@@ -290,6 +291,9 @@ folder = "{folder}"
                              "--json"], cwd=ROOT, capture_output=True, text=True)
     sim.terminate()
     sim.communicate(timeout=30)
+    for proc in busy:
+        proc.kill()
+        proc.wait()
     if daemon.returncode != 0:
         raise SystemExit(f"bench: daemon failed: {daemon.stderr.strip() or daemon.stdout[-400:]}")
     return json.loads(daemon.stdout)
@@ -369,6 +373,25 @@ def replay():
     return [(f"replay report, {label} at 1 kHz: messages/s", ours_rate, base_rate,
              "mcap make_reader loop + json.loads", ">= 200000"),
             ("  peak memory [MB]", ours_mem, base_mem, "mcap make_reader loop + json.loads", "<= 300")]
+
+
+@section
+def daemon_loaded():
+    """The daemon's timing with two busy processes beside it (SCHED_FIFO where allowed)."""
+    _private_localcan()
+    seconds = 20.0
+    loaded = _daemon_run(seconds, True, "bench-loaded", burners=2)
+    quiet = _daemon_run(seconds, True, "bench-quiet")
+    ticks = lambda r: r["ticks"] + r["skipped_ticks"]  # noqa: E731
+    return [
+        (f"daemon 1 kHz {seconds:g} s, 2 busy processes: deadline misses [%]",
+         100.0 * loaded["deadline_misses"] / ticks(loaded), 100.0 * quiet["deadline_misses"] / ticks(quiet),
+         "same, no load", "<= 0.1"),
+        ("  wake-up lateness p99 [us]", loaded["wake_latency_us"]["p99"], quiet["wake_latency_us"]["p99"],
+         "same, no load", "<= 100"),
+        ("  compute p99 [us]", loaded["compute_us"]["p99"], quiet["compute_us"]["p99"], "same, no load", "<= 100"),
+        ("  frames lost", loaded["frames"]["dropped"], quiet["frames"]["dropped"], "same, no load", "0"),
+    ]
 
 
 def main(names) -> int:

@@ -216,6 +216,7 @@ class LoggingConfig:
     chunk_interval_s: float = 1.0  # a crash loses at most about this much
     rotate_bytes: int = 0  # start a new file past this size; 0: never
     rotate_s: float = 0.0  # start a new file after this long; 0: never
+    on_failure: str = "continue"  # the log cannot be written (disk full): "continue" controlling, or "stop"
 
 
 @dataclass(frozen=True)
@@ -465,5 +466,7 @@ def _validate_can(config: Config) -> None:
         raise ConfigError(f"[can] the bus cannot carry this: {budget.describe()}; lower [daemon] rate_hz, "
                           "raise [can] bitrate, or send 4-byte torque frames")
     lg = config.logging
+    if lg.on_failure not in ("continue", "stop"):
+        raise ConfigError(f"[logging] on_failure must be 'continue' or 'stop', got {lg.on_failure!r}")
     if not lg.chunk_interval_s > 0 or lg.rotate_bytes < 0 or lg.rotate_s < 0:
         raise ConfigError("[logging] chunk_interval_s must be > 0; rotate_bytes and rotate_s >= 0")

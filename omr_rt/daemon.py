@@ -95,6 +95,7 @@ class Daemon:
         self.hw: OdriveAxes | None = None
         self.t0_wall = time.time()
         self._last_counts: list = []
+        self.log_failed_at: float | None = None
         self.stale_ticks = 0
         self.loss = 0.0  # running fraction of encoder estimates lost
         boards = config.firmware_sim.encoder_period_s or self.period
@@ -250,6 +251,8 @@ class Daemon:
             if log is not None:
                 log.add(("t", time.time_ns(), tick, lateness * 1e6, compute * 1e6, missed))
                 log.flush()
+                if log.failed and self.log_failed_at is None:
+                    self._log_failed(tick * period)
             tick = next_tick + missed
             if self.stop_requested or (self.run_for is not None and tick * period >= self.run_for - 1e-9):
                 return
@@ -287,12 +290,22 @@ class Daemon:
             if self.log is not None:
                 self.log.add(("t", time.time_ns(), tick, 0.0, compute * 1e6, 0))
                 self.log.flush()
+                if self.log.failed and self.log_failed_at is None:
+                    self._log_failed(tick * period)
             tick += 1
             if self.stop_requested or (self.run_for is not None and tick * period >= self.run_for - 1e-9):
                 return
             if watchdog_every and wake >= next_watchdog:
                 self.notifier.watchdog()
                 next_watchdog = wake + watchdog_every
+
+    def _log_failed(self, t: float) -> None:
+        """The logger is gone (disk full, or it died): go on controlling, or stop, per config."""
+        self.log_failed_at = t
+        self.outcome.events.append({"level": "warning", "event": "log-failed",
+                                    "detail": f"logging stopped at t = {t:.3f} s"})
+        if self.config.logging.on_failure == "stop":
+            self.stop_requested = "logging failed"
 
     # -- the whole run -----------------------------------------------------------------
 
@@ -409,4 +422,5 @@ class Daemon:
             warnings=self.warnings,
             bitrate=self.config.can.bitrate,
             stale_ticks=self.stale_ticks,
+            log_failed_at_s=self.log_failed_at,
         )

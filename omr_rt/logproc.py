@@ -112,13 +112,15 @@ def logger_main(sock: socket.socket, files_args: tuple) -> int:
             write_records(files.writer, pickle.loads(data))
             files.maybe_rotate()
     except (OSError, LogError) as exc:
-        print(f"omr-rt: logger: {exc}", file=sys.stderr)
+        # e.g. the disk is full: the file keeps its complete chunks; the loop goes on without us
+        print(f"omr-rt: logger: stopped writing {files.writer.path}: {getattr(exc, 'strerror', None) or exc}",
+              file=sys.stderr)
         return 1
-    finally:
-        try:
-            files.writer.finish()
-        except OSError as exc:
-            print(f"omr-rt: logger: cannot finish the log: {exc}", file=sys.stderr)
+    try:
+        files.writer.finish()
+    except OSError as exc:
+        print(f"omr-rt: logger: cannot finish {files.writer.path}: {exc.strerror}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -157,6 +159,7 @@ class LogClient:
         self.backlog: collections.deque = collections.deque()
         self.dropped_batches = 0
         self.batches = 0
+        self.failed = False  # the logger is gone (it could not write, or died)
 
     def add(self, record) -> None:
         self.pending.append(record)
@@ -175,6 +178,7 @@ class LogClient:
             except BlockingIOError:
                 return
             except OSError:
+                self.failed = True
                 self.dropped_batches += len(self.backlog)
                 self.backlog.clear()
                 return

@@ -1,0 +1,95 @@
+"""Crash and resource faults: SIGKILL at random moments, a full disk."""
+
+import os
+import random
+import resource
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from mcap.records import Message
+from mcap.stream_reader import StreamReader
+
+from omr_rt.logread import McapLog
+
+from daemonrig import ROOT, finish, start_daemon, write_config
+from simhost import ProcessSim
+
+
+def mcap_library_messages(path) -> int:
+    """Messages the mcap library's own stream reader gets out of a (perhaps cut) file."""
+    count = 0
+    try:
+        with open(path, "rb") as fh:
+            for record in StreamReader(fh).records:
+                count += isinstance(record, Message)
+    except Exception:
+        pass  # cut short: everything before was read
+    return count
+
+
+def kill_trials(tmp_path, channel, trials, seed):
+    rng = random.Random(seed)
+    cfg = write_config(tmp_path)
+    sim = ProcessSim(channel, cfg)
+    try:
+        for k in range(trials):
+            log = tmp_path / f"kill-{k}.mcap"
+            daemon = start_daemon(channel, cfg, "--duration", 30, log=log, start_new_session=True)
+            time.sleep(rng.uniform(1.5, 4.0))
+            assert daemon.poll() is None, daemon.communicate()
+            killed_at = time.time()
+            os.killpg(daemon.pid, signal.SIGKILL)  # the daemon and its logger
+            daemon.communicate()
+            reader = McapLog(log)
+            stamps = [t for _, t, _ in reader.messages(topics=["/omr/state"])]
+            assert not reader.finished and stamps, reader.status()
+            lost = killed_at - stamps[-1] / 1e9
+            assert lost <= 1.0 + 0.3, (k, lost)  # at most a chunk (1 s) and its compression
+            assert mcap_library_messages(log) == reader.recovered
+            replay = subprocess.run([sys.executable, "-m", "omr_rt.cli.main", "replay", str(log), "--json"],
+                                    cwd=ROOT, capture_output=True, text=True)
+            assert replay.returncode == 0 and "not finished" in replay.stdout, replay.stderr
+            time.sleep(0.6)  # the boards' watchdogs drop the axes to IDLE before the next trial
+    finally:
+        sim.stop()
+
+
+def test_sigkill_trials_quick(tmp_path, channel):
+    kill_trials(tmp_path, channel, trials=3, seed=1)
+
+
+@pytest.mark.slow
+def test_sigkill_trials_soak(tmp_path, channel):
+    kill_trials(tmp_path, channel, trials=20, seed=2)
+
+
+def limit_file_size(size):
+    def setup():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails with EFBIG
+        resource.setrlimit(resource.RLIMIT_FSIZE, (size, size))
+    return setup
+
+
+@pytest.mark.parametrize("policy", ["continue", "stop"])
+def test_full_disk(tmp_path, channel, policy):
+    cfg = write_config(tmp_path, f"[logging]\non_failure = \"{policy}\"\nchunk_interval_s = 0.2\n")
+    log = tmp_path / "full.mcap"
+    sim = ProcessSim(channel, cfg)
+    code, summary, err = finish(start_daemon(channel, cfg, "--duration", 4, log=log,
+                                             preexec_fn=limit_file_size(400_000)))
+    sim.stop()
+    assert code == 0 and "Traceback" not in err
+    assert "omr-rt: logger: stopped writing" in err and err.count("\n") == 1
+    assert summary["log_failed_at_s"] is not None and 0 < summary["log_failed_at_s"] < 4.0
+    assert log.stat().st_size <= 400_000
+    reader = McapLog(log)
+    states = [m["t"] for _, _, m in reader.messages(topics=["/omr/state"])]
+    assert states and states[-1] <= summary["log_failed_at_s"] + 0.1  # the file ends where logging stopped
+    if policy == "continue":
+        assert summary["exit_reason"] == "stopped: reference finished" and summary["ticks"] > 3900
+    else:
+        assert summary["exit_reason"] == "stopped: logging failed"
+        assert summary["ticks"] < 0.001 * (summary["log_failed_at_s"] * 1e3 + 200) * 1e3
