@@ -219,7 +219,6 @@ def localcan_load():
 
 @section
 def firmware_sim_cpu():
-    import os
     import resource
     import subprocess
 
@@ -235,8 +234,7 @@ def firmware_sim_cpu():
         proc = subprocess.Popen([sys.executable, "-m", "firmware_sim", "--interface", "localcan",
                                  "--channel", "cpu"], cwd=ROOT, stdout=subprocess.DEVNULL)
         with can.Bus(interface="localcan", channel="cpu") as host:
-            time.sleep(1.0)  # start-up, not counted below
-            start_cpu = None
+            time.sleep(1.0)  # start-up (counted: the figure is an upper bound)
             start = time.monotonic()
             k = 0
             while time.monotonic() - start < seconds:

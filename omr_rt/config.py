@@ -453,6 +453,8 @@ def _validate_can(config: Config) -> None:
         raise ConfigError(f"[daemon] sched_fifo_priority must be 0 (off) or 1..99, got {d.sched_fifo_priority}")
     if d.spin_s < 0 or d.spin_s >= 1.0 / d.rate_hz:
         raise ConfigError(f"[daemon] spin_s must be >= 0 and below one period, got {d.spin_s}")
+    if d.max_inconsistent_per_s > 255:  # the hardware layer keeps the last 256 times
+        raise ConfigError(f"[daemon] max_inconsistent_per_s must be at most 255, got {d.max_inconsistent_per_s}")
     if not 0 < d.max_encoder_loss <= 1:
         raise ConfigError(f"[daemon] max_encoder_loss is a fraction in (0, 1], got {d.max_encoder_loss}")
     if d.timer_slack_ns < 1:

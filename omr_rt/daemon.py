@@ -162,7 +162,8 @@ class Daemon:
                 hw.request_heartbeats()
                 next_poll = now + 0.25
             hw.wait(0.002 if feed else 0.02)
-            self.log and self.log.flush()
+            if self.log is not None:
+                self.log.flush()
         return done()
 
     def _check_axes(self, now: float) -> None:

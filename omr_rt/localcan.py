@@ -172,7 +172,7 @@ class LocalCanBus(BusABC):
         if self.receive_own_messages:
             now = time.time()
             with self._recv_lock:  # in order after the next drain, like any frame
-                for offset, (msg, flags, dlc, data) in enumerate(records):
+                for offset, (msg, _, dlc, data) in enumerate(records):
                     echo = Message(timestamp=now, arbitration_id=msg.arbitration_id,
                                    is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
                                    is_error_frame=msg.is_error_frame, dlc=dlc, data=data,

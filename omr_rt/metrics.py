@@ -37,7 +37,8 @@ class SummaryAccumulator:
         self.samples = 0
 
     @staticmethod
-    def _after_last(t: np.ndarray, bad: np.ndarray, previous, t_next_block_start=None):
+    def _after_last(t: np.ndarray, bad: np.ndarray, previous):
+        """The time after the last bad sample; "next" if that is this block's last sample."""
         if not bad.any():
             return previous
         last = int(np.nonzero(bad)[0][-1])

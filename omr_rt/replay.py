@@ -54,7 +54,7 @@ def report(path, bitrate: int | None = None) -> dict:
     first_stamp = last_stamp = None
     events, faults = [], []
     step_torques = 0  # Set_Input_Torque frames since the last control step
-    for topic, log_time, msg in log.messages():
+    for topic, _, msg in log.messages():
         if stats is None:  # the run metadata precedes every message
             info = _run_info(log)
             stats = RunStats(info["controller"], info["trajectory"], info["dt_s"], info["lower"], info["upper"])

@@ -134,7 +134,7 @@ def test_malformed_burst_is_counted_and_survived(channel):
     try:
         assert arm(host, (0,))
         bad = []
-        for k in range(50):
+        for _ in range(50):
             bad.append(can.Message(arbitration_id=(0 << 5) | 0x1F, data=b"", is_extended_id=False))  # unknown cmd
             bad.append(can.Message(arbitration_id=(9 << 5) | 0x0E, data=b"\0" * 4, is_extended_id=False))  # node 9
             bad.append(can.Message(arbitration_id=0x009 | (1 << 5), data=b"\0" * 3, is_extended_id=False))

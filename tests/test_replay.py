@@ -1,7 +1,6 @@
 """omr-rt replay on logs from lockstep runs with known results, and MCAP in python-can's tools."""
 
 import json
-import shutil
 import signal
 import subprocess
 import sys
