@@ -95,6 +95,7 @@ class Daemon:
         self.hw: OdriveAxes | None = None
         self.t0_wall = time.time()
         self._last_counts: list = []
+        self._sim_time = 0.0  # lockstep: the time of the tick being waited for [s]
         self.log_failed_at: float | None = None
         self.stale_ticks = 0
         self.loss = 0.0  # running fraction of encoder estimates lost
@@ -276,6 +277,7 @@ class Daemon:
         next_watchdog = 0.0
         tick = 0
         while True:
+            self._sim_time = tick * period
             deadline = time.monotonic() + timeout
             while any(a.encoder_count == s for a, s in zip(axes, seen)):
                 if self.stop_requested:
@@ -285,7 +287,7 @@ class Daemon:
             hw.read()  # anything else queued (heartbeats)
             seen = [a.encoder_count for a in axes]
             wake = time.monotonic()
-            self._tick(tick, wake)
+            self._tick(tick, self._sim_time)
             compute = time.monotonic() - wake
             self.stats.add_timing(0.0, compute * 1e6, 0)
             if self.log is not None:
@@ -329,7 +331,10 @@ class Daemon:
             for warning in self.warnings:
                 self.event("warning", "realtime", warning)
             bus = open_bus(interface, channel, cfg.can.bitrate)
-            self.hw = OdriveAxes(bus, cfg.can, tap=self._tap, max_wheel_speed_rad_s=d.max_wheel_speed_rad_s,
+            # lockstep runs on simulated time: the estimates' spacing is the step, whatever the host's speed
+            clock = (lambda: self._sim_time) if self.options.lockstep else time.monotonic
+            self.hw = OdriveAxes(bus, cfg.can, tap=self._tap, clock=clock,
+                                 max_wheel_speed_rad_s=d.max_wheel_speed_rad_s,
                                  encoder_period_s=min(self.period, cfg.firmware_sim.encoder_period_s or 1.0))
             self.event("info", "starting", f"bus {interface}:{channel}, controller {self.kind}, "
                                            f"trajectory {self.trajectory_name}, "

@@ -49,15 +49,15 @@ class AxisFeedback:
 
 
 def _fits(previous, pos: float, vel: float, now: float, min_dt: float) -> bool:
-    """Does (pos, vel) continue ``previous`` (pos, vel, time)? Positions in rev at the motor.
+    """Could the axis have moved from ``previous`` (pos, vel, time) to ``pos``? rev at the motor.
 
-    The frames' spacing is taken from their receive times, but never below the
-    boards' period (frames queued behind a stall arrive together)."""
+    A bound, not a prediction: receive times only bound the time between two
+    estimates from above (estimates queued behind a stall arrive together), so
+    the position may move at most what the speeds allow in that time, never
+    less than one board period, with 25 % and 5 mrev to spare."""
     p0, v0, t0 = previous
     dt = max(now - t0, min_dt)
-    expected = p0 + 0.5 * (v0 + vel) * dt
-    tolerance = 0.005 + 0.25 * (abs(v0) + abs(vel)) * dt
-    return abs(pos - expected) <= tolerance
+    return abs(pos - p0) <= 0.005 + 0.625 * (abs(v0) + abs(vel)) * dt
 
 
 class OdriveAxes:

@@ -169,7 +169,8 @@ def rerun(path, config: config_mod.Config | None = None) -> dict:
     """
     info_log = McapLog(path)
     config = config or config_of(path)
-    hw = OdriveAxes(_NoBus(), config.can)
+    hw = OdriveAxes(_NoBus(), config.can, max_wheel_speed_rad_s=config.daemon.max_wheel_speed_rad_s,
+                    encoder_period_s=min(1.0 / config.daemon.rate_hz, config.firmware_sim.encoder_period_s or 1.0))
     model = RobotModel.from_config(config.robot)
     controller_name = None
     odometry = WheelOdometry(model, config.simulation.initial_pose)
@@ -184,10 +185,13 @@ def rerun(path, config: config_mod.Config | None = None) -> dict:
             info = _run_info(info_log)
             controller_name = info["controller"] if info["controller"] in ("bv", "ct") else config.controller.kind
             controller = make_controller(controller_name, model, config.controller)
+            lockstep = info["mode"] == "lockstep"
             name = info["trajectory"] if info["trajectory"] != "?" else config.trajectory.name
             reference = Hold(make_trajectory(config.trajectory, name), config.trajectory.duration_s)
         if topic == "/can/rx":
-            hw.handle(frame_to_message(topic, msg), log_time / 1e9)
+            # the daemon's clock: receive time in real time, the coming tick's time in lockstep
+            now = steps * info["dt_s"] if lockstep else msg["timestamp"]
+            hw.handle(frame_to_message(topic, msg), now)
         elif topic == "/can/tx":
             if msg["id"] & 0x1F == cs.SetInputTorque.CMD:
                 sent.append((msg["id"] >> 5, cs.TORQUE_LAYOUT.unpack_from(bytes(msg["data"]))[0]))

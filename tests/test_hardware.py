@@ -1,0 +1,58 @@
+"""The hardware layer's judgement of encoder estimates, on the clock it is given."""
+
+import can
+
+from omr_rt import cansimple as cs
+from omr_rt.config import CanConfig
+from omr_rt.hardware import OdriveAxes
+
+
+class NoBus:
+    def send(self, msg):
+        raise AssertionError("must not send")
+
+
+def feed(hw, times, vel=0.64, step=0.001):
+    """A wheel turning at vel rev/s, one estimate per step, handled at the given times."""
+    for k, now in enumerate(times):
+        frame_id, data = cs.encode(0, cs.EncoderEstimates(vel * k * step, vel))
+        hw.handle(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False), now)
+
+
+def test_estimates_one_step_apart_on_simulated_time_are_all_accepted():
+    hw = OdriveAxes(NoBus(), CanConfig(), encoder_period_s=0.001)
+    feed(hw, [k * 0.001 for k in range(500)])
+    assert hw.axes[0].encoder_count == 500 and hw.inconsistent == 0
+
+
+def test_estimates_spaced_by_a_slow_host_are_accepted():
+    """A lockstep slower than real time: 10 ms of wall time per 1 ms step."""
+    hw = OdriveAxes(NoBus(), CanConfig(), encoder_period_s=0.001)
+    feed(hw, [k * 0.010 for k in range(500)], vel=3.0)
+    assert hw.inconsistent == 0 and hw.axes[0].encoder_count == 500
+
+
+def test_a_second_source_is_rejected_every_time():
+    hw = OdriveAxes(NoBus(), CanConfig(), encoder_period_s=0.001)
+    for k in range(200):
+        for offset in (0.0, 0.3):  # the genuine board, then one reporting 0.3 rev away
+            frame_id, data = cs.encode(0, cs.EncoderEstimates(0.64 * k * 0.001 + offset, 0.64))
+            hw.handle(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False), k * 0.001)
+    assert hw.inconsistent == 200 and hw.axes[0].encoder_count == 200
+    assert hw.axes[0].wheel_angle_rad < 0.2 * 6.3  # the genuine track, never the spoofed one
+
+
+def test_a_queue_of_estimates_after_a_stall_is_accepted():
+    hw = OdriveAxes(NoBus(), CanConfig(), encoder_period_s=0.001)
+    times = [k * 0.001 for k in range(100)] + [0.150] * 50 + [0.150 + k * 0.001 for k in range(1, 100)]
+    feed(hw, times)
+    assert hw.inconsistent == 0
+
+
+def test_a_jump_after_a_gap_costs_one_estimate():
+    hw = OdriveAxes(NoBus(), CanConfig(), encoder_period_s=0.001)
+    feed(hw, [k * 0.001 for k in range(10)])
+    for k, pos in enumerate((5.0, 5.001, 5.002)):  # the wheel was moved by hand while unpowered
+        frame_id, data = cs.encode(0, cs.EncoderEstimates(pos, 0.64))
+        hw.handle(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False), 0.5 + k * 0.001)
+    assert hw.inconsistent == 1 and hw.axes[0].encoder_count == 12
