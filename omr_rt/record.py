@@ -6,7 +6,7 @@ record round-trips through a log unchanged.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -33,7 +33,6 @@ class RunRecord:
     f: np.ndarray
     a: np.ndarray
     label: str = ""
-    extra: dict = field(default_factory=dict)
 
     @property
     def duration_s(self) -> float:
