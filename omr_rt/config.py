@@ -189,7 +189,9 @@ class DaemonConfig:
     """The control loop (``omr-rt run``). Times in s; torque at the wheel in N m."""
 
     rate_hz: float = 1000.0
-    max_encoder_age_s: float = 0.05  # FAULT when an axis's newest estimate is older
+    # FAULT when an axis's newest estimate is older; 0.1 s rides out the 30-60 ms stalls measured
+    # on shared VMs, a SCHED_FIFO robot computer can run tighter (config/robot.toml)
+    max_encoder_age_s: float = 0.1
     heartbeat_timeout_s: float = 0.3  # FAULT when an axis's heartbeat is older
     startup_timeout_s: float = 5.0  # wait this long for every board's heartbeat
     arming_timeout_s: float = 2.0  # and this long for closed loop
