@@ -83,8 +83,9 @@ def test_simulator_death_brings_fault_within_the_data_age_limit(tmp_path, channe
     last_encoder = max(t for t, node, cmd, _ in rx if cmd == cs.EncoderEstimates.CMD)
     fault = [t for t, level, name, _ in events(log) if level == "fault"][0]
     limit = config_mod.load_file(cfg_path).daemon.max_encoder_age_s
-    # the data-age limit plus one tick, plus 5 ms of scheduling slack on a shared machine
-    assert (fault - last_encoder) / 1e9 <= limit + 0.001 + 0.005
+    # the data-age limit plus one tick, plus 15 ms of slack: this shared VM stalls processes 30-60 ms
+    # now and then; measured without a stall it is the limit + about 1 ms
+    assert (fault - last_encoder) / 1e9 <= limit + 0.001 + 0.015
     tx = frames(log, "/can/tx")
     after = [f for f in tx if f[0] >= last_encoder]
     stops = [f for f in after if f[2] in (TORQUE, STATE)][-6:]

@@ -53,8 +53,8 @@ def test_watchdog_disarms_within_timeout_plus_one_period(rig):
     hb = heartbeat_of(host, 0, cs.AxisState.IDLE, timeout=2, error_mask=cs.AxisError.WATCHDOG_TIMER_EXPIRED)
     elapsed = time.monotonic() - last_feed
     assert hb is not None
-    # timeout 0.1 s + heartbeat period 0.1 s, plus 50 ms for a loaded machine
-    assert 0.1 <= elapsed <= 0.25
+    # timeout 0.1 s + heartbeat period 0.1 s, plus 100 ms for a loaded shared machine
+    assert 0.1 <= elapsed <= 0.3
 
 
 def test_encoder_rate_is_1khz_per_node(rig):

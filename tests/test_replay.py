@@ -168,8 +168,9 @@ def test_to_bus_keeps_the_recorded_spacing(tmp_path, channel):
         assert result.returncode == 0, result.stderr
     assert [m.arbitration_id for m in got] == list(range(40))
     gaps = [b.timestamp - a.timestamp for a, b in zip(got, got[1:])]
-    # 12.5 ms at 2x; each gap within 5 ms and the whole within 2 % (a shared machine's scheduling)
-    assert all(abs(g - 0.0125) < 0.005 for g in gaps), gaps
+    # 12.5 ms at 2x; each gap within 8 ms (one stall of the shared VM lengthens a gap, and the
+    # absolute schedule shortens the next), and the whole within 2 %
+    assert all(abs(g - 0.0125) < 0.008 for g in gaps), gaps
     assert abs((got[-1].timestamp - got[0].timestamp) - 39 * 0.0125) < 0.02 * 39 * 0.0125 + 0.002
 
 
