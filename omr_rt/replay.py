@@ -180,7 +180,7 @@ def rerun(path, config: config_mod.Config | None = None) -> dict:
     steps = 0
     max_diff = [0.0, 0.0, 0.0]
     controller = reference = None
-    for topic, log_time, msg in info_log.messages():
+    for topic, _, msg in info_log.messages():
         if controller is None:
             info = _run_info(info_log)
             controller_name = info["controller"] if info["controller"] in ("bv", "ct") else config.controller.kind

@@ -93,18 +93,19 @@ def test_simulator_death_brings_fault_within_the_data_age_limit(tmp_path, channe
     assert all(f[2] == STATE and struct.unpack("<I", f[3])[0] == cs.AxisState.IDLE for f in stops[3:])
 
 
-def test_sigterm_stops_cleanly(tmp_path, channel):
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_signal_stops_cleanly(tmp_path, channel, sig):
     cfg_path = write_config(tmp_path)
     log = tmp_path / "term.mcap"
     sim = ProcessSim(channel, cfg_path)
     daemon = start_daemon(channel, cfg_path, "--duration", 30, log=log)
     time.sleep(3.0)
     assert daemon.poll() is None, daemon.communicate()
-    daemon.send_signal(signal.SIGTERM)
+    daemon.send_signal(sig)
     code, summary, err = finish(daemon)
     sim.stop()
     assert code == 0, err
-    assert summary["exit_reason"] == "stopped: SIGTERM"
+    assert summary["exit_reason"] == f"stopped: {sig.name}"
     tx = [f for f in frames(log, "/can/tx") if f[2] in (TORQUE, STATE)]
     assert [torque_of(f[3]) for f in tx[-6:-3]] == [0.0, 0.0, 0.0]
     assert [struct.unpack("<I", f[3])[0] for f in tx[-3:]] == [cs.AxisState.IDLE] * 3
@@ -172,3 +173,21 @@ def test_no_boards_is_a_clear_fault(tmp_path, channel):
     assert code == 3 and time.monotonic() - start < 10
     assert summary["exit_reason"] == "fault: no heartbeat from node(s) [0, 1, 2] within 0.5 s"
     assert summary["ticks"] == 0
+
+
+def test_log_rotation_by_size(tmp_path, channel):
+    cfg_path = write_config(tmp_path, "[logging]\nrotate_bytes = 300000\nchunk_interval_s = 0.05\n")
+    log = tmp_path / "rot.mcap"
+    sim = ProcessSim(channel, cfg_path, lockstep=True)
+    code, summary, err = finish(start_daemon(channel, cfg_path, "--lockstep", "--duration", 3, log=log))
+    sim.stop()
+    assert code == 0, err
+    files = [log] + sorted(tmp_path.glob("rot-*.mcap"))
+    assert len(files) >= 3
+    assert [f.name for f in files[1:3]] == ["rot-001.mcap", "rot-002.mcap"]
+    states = 0
+    for f in files:
+        reader = McapLog(f)
+        states += sum(1 for _ in reader.messages(topics=["/omr/state"]))
+        assert reader.finished and "omr_rt.config" in reader.metadata  # each file stands alone
+    assert states == summary["ticks"] == 3000

@@ -178,3 +178,19 @@ def test_replay_usage_errors(lockstep_log):
     log, _ = lockstep_log
     assert replay_cli(log, "--to-bus").returncode == 2
     assert "--config goes with --rerun" in replay_cli(log, "--config", "x.toml").stderr
+
+
+def test_can_player_plays_an_mcap_file(tmp_path, channel):
+    src = tmp_path / "play.mcap"
+    with can.Logger(str(src)) as writer:
+        for k in range(20):
+            writer(can.Message(timestamp=10.0 + 0.005 * k, arbitration_id=0x100 + k, data=bytes([k]),
+                               is_extended_id=False))
+    with can.Bus(interface="localcan", channel=channel) as sniffer:
+        result = subprocess.run([sys.executable, "-m", "can.player", "-i", "localcan", "-c", channel, str(src)],
+                                cwd=ROOT, capture_output=True, text=True, timeout=60)
+        assert result.returncode == 0, result.stderr
+        got = []
+        while (msg := sniffer.recv(0.5)) is not None:
+            got.append((msg.arbitration_id, bytes(msg.data)))
+    assert got == [(0x100 + k, bytes([k])) for k in range(20)]
