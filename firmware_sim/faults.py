@@ -49,6 +49,7 @@ class Fault:
     params: dict = field(default_factory=dict)
     rng: random.Random = field(default_factory=random.Random)
     fired: bool = False  # one-shot kinds (axis-error, reboot) have acted
+    booted: bool = False  # reboot: the silence is over
 
     def active(self, now: float) -> bool:
         return now >= self.at and (self.duration is None or now < self.at + self.duration)
@@ -173,8 +174,8 @@ class FaultInjector:
         """Nodes whose reboot silence ended since the last call (they boot: IDLE)."""
         ended = []
         for f in self.faults:
-            if f.kind == "reboot" and f.fired and f.params.get("_booted") is None and now >= f.at + f.duration:
-                f.params["_booted"] = True
+            if f.kind == "reboot" and f.fired and not f.booted and now >= f.at + f.duration:
+                f.booted = True
                 ended.append(f.node)
         return ended
 

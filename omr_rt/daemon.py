@@ -25,7 +25,7 @@ import json
 import math
 import signal
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from . import rt
 from .bus import open_bus
@@ -61,7 +61,6 @@ class RunOptions:
 class Outcome:
     exit_code: int = EXIT_OK
     exit_reason: str = ""
-    events: list = field(default_factory=list)
 
 
 class Daemon:
@@ -106,7 +105,6 @@ class Daemon:
     # -- events and logging --------------------------------------------------------
 
     def event(self, level: str, name: str, detail: str = "") -> None:
-        self.outcome.events.append({"level": level, "event": name, "detail": detail})
         if self.log is not None:
             self.log.add(("e", time.time_ns(), time.time() - self.t0_wall, level, name, detail))
             self.log.flush()
@@ -304,9 +302,7 @@ class Daemon:
 
     def _log_failed(self, t: float) -> None:
         """The logger is gone (disk full, or it died): go on controlling, or stop, per config."""
-        self.log_failed_at = t
-        self.outcome.events.append({"level": "warning", "event": "log-failed",
-                                    "detail": f"logging stopped at t = {t:.3f} s"})
+        self.log_failed_at = t  # in the summary: the log itself cannot say it any more
         if self.config.logging.on_failure == "stop":
             self.stop_requested = "logging failed"
 
@@ -347,9 +343,9 @@ class Daemon:
             if self.state != "FAULT":  # a fault before arming: nothing to stop, but say it
                 self.state = "FAULT"
                 self.event("fault", "fault", str(exc))
-            self.outcome = Outcome(EXIT_FAULT, f"fault: {exc}", self.outcome.events)
+            self.outcome = Outcome(EXIT_FAULT, f"fault: {exc}")
         except OmrError as exc:
-            self.outcome = Outcome(exc.exit_code, f"error: {exc}", self.outcome.events)
+            self.outcome = Outcome(exc.exit_code, f"error: {exc}")
             self.event("fault", "error", str(exc))
         finally:
             gc.enable()
@@ -407,7 +403,7 @@ class Daemon:
     def _stop(self, reason: str) -> None:
         self._transition("STOPPING", reason)
         self._safe_stop()
-        self.outcome = Outcome(EXIT_OK, f"stopped: {reason}", self.outcome.events)
+        self.outcome = Outcome(EXIT_OK, f"stopped: {reason}")
         self.state = "FINISHED"
 
     # -- the summary ---------------------------------------------------------------------

@@ -249,6 +249,13 @@ class LocalCanBus(BusABC):
                     self._max_read = seq
         return True
 
+    def _drain_pass(self) -> None:
+        """One complete drain; what was read before it is then in order and may be handed out:
+        any frame numbered lower was queued before those, so this pass has read it."""
+        before = self._max_read
+        self._drain(0)
+        self._safe_upto = before
+
     def _recv_internal(self, timeout):
         deadline = None if timeout is None else time.monotonic() + timeout
         heap = self._heap
@@ -256,11 +263,7 @@ class LocalCanBus(BusABC):
             while True:
                 if heap and heap[0][0] <= self._safe_upto:
                     return heapq.heappop(heap)[1], False
-                # Frames read before a complete drain pass are in order after it: any frame
-                # numbered lower was queued before them, so that pass has read it.
-                before = self._max_read
-                self._drain(0)
-                self._safe_upto = before
+                self._drain_pass()
                 if heap:
                     continue
                 remaining = None if deadline is None else deadline - time.monotonic()
@@ -290,9 +293,7 @@ class LocalCanBus(BusABC):
         heap, out = self._heap, []
         with self._recv_lock:
             for _ in range(2):  # two complete passes make everything read before them safe
-                before = self._max_read
-                self._drain(0)
-                self._safe_upto = before
+                self._drain_pass()
                 while heap and heap[0][0] <= self._safe_upto:
                     msg = heapq.heappop(heap)[1]
                     if self._filters is None or self._matches_filters(msg):

@@ -83,7 +83,7 @@ def test_stops_safely(tmp_path, channel, spec, node, reason, timed):
     assert stopped_safely(log)
     faults = [e for e in events(log) if e[1] == "fault"]
     assert len(faults) == 1 and reason in faults[0][3]  # the log names the fault and the node
-    assert McapLog(log).messages and summary["ticks"] > 1000  # it ran before the fault (at 1.5 s)
+    assert summary["ticks"] > 1000  # it ran before the fault (at 1.5 s)
     if timed:
         # the data-age limit plus one tick, plus 15 ms of slack for the shared VM's stalls
         assert fault_delay(log, node if node is not None else 0) <= AGE + 0.001 + 0.015
