@@ -6,13 +6,19 @@ import signal
 import struct
 import subprocess
 import sys
+import threading
 import time
+import zlib
 from pathlib import Path
 
 import can
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from omr_rt.localcan import bus_directory
+from omr_rt import localcan
+from omr_rt.frames import FLAG_EXTENDED, accepts
+from omr_rt.localcan import SLOTS, bus_directory
 
 MEMBER = str(Path(__file__).with_name("localcan_member.py"))
 
@@ -117,7 +123,7 @@ def test_slow_receiver_loses_counted_frames_without_blocking_the_sender(channel)
             received.append(msg)
 
     drain()
-    sender.send(can.Message(arbitration_id=6, data=b"", is_extended_id=False))  # carries the loss count
+    sender.send(can.Message(arbitration_id=6, data=b"", is_extended_id=False))  # the end marker
     drain()
     assert received[-1].arbitration_id == 6
     frames = [struct.unpack("<I", bytes(m.data))[0] for m in received[:-1]]
@@ -152,3 +158,98 @@ def test_recv_batch_returns_everything_in_order_and_filters(channel):
         got = a.recv_batch()
         assert [m.arbitration_id for m in got] == [0x100, 0x101, 0x102, 0x103, 0x104, 0x105]
         assert a.recv_batch() == []
+
+
+def test_a_lapped_receiver_counts_exactly_what_the_ring_overwrote(channel):
+    with can.Bus(interface="localcan", channel=channel) as slow, \
+            can.Bus(interface="localcan", channel=channel) as sender:
+        extra = 100
+        sender.send_records([(5, 0, 4, struct.pack("<I", k)) for k in range(SLOTS + extra)])
+        got = slow.recv_records()
+        assert slow.frames_dropped == extra
+        assert [struct.unpack("<I", r[4])[0] for r in got] == list(range(extra, SLOTS + extra))
+        assert slow.recv_records() == []
+
+
+def test_a_bad_record_sends_nothing_of_its_batch(channel):
+    with can.Bus(interface="localcan", channel=channel) as rx, \
+            can.Bus(interface="localcan", channel=channel) as tx:
+        with pytest.raises(can.CanOperationError, match="at most 8 data bytes"):
+            tx.send_records([(1, 0, 1, b"a"), (2, 0, 9, b"123456789"), (3, 0, 1, b"c")])
+        with pytest.raises(can.CanOperationError, match="at most 8 data bytes"):
+            tx.send(can.Message(arbitration_id=4, data=b"x" * 12, is_fd=True))
+        tx.send_records([(7, 0, 1, b"z")])
+        assert [(r[1], r[4]) for r in rx.recv_records()] == [(7, b"z")]
+
+
+def _slot(ring, seq):
+    return localcan._SLOTS_AT + (seq & (SLOTS - 1)) * localcan.SLOT_SIZE
+
+
+def test_a_published_slot_that_is_not_valid_yet_is_held_back_not_skipped(channel):
+    """What a reader on a weakly ordered CPU may see: the head moved, the slot not yet written
+    (or caught mid-write: a bad CRC). It must wait for the slot, not skip it or hand it out."""
+    with can.Bus(interface="localcan", channel=channel) as rx, \
+            can.Bus(interface="localcan", channel=channel) as tx:
+        ring = tx._ring
+        tx.send_records([(1, 0, 1, b"a")])
+        assert [r[1] for r in rx.recv_records()] == [1]
+        head = localcan._U64.unpack_from(ring, localcan._HEAD_AT)[0]
+        body = localcan.BODY.pack(head, 1.0, 2, 7, 0, 1, b"b")
+        good = body + b"\0\0" + zlib.crc32(body).to_bytes(4, "little")
+        torn = good[:20] + bytes(len(good) - 20)
+        offset = _slot(ring, head)
+        ring[offset:offset + len(good)] = torn
+        localcan._U64.pack_into(ring, localcan._HEAD_AT, head + 1)
+        assert rx.recv_records() == [] and rx.recv(0.05) is None and rx.frames_dropped == 0
+        ring[offset:offset + len(good)] = good
+        assert [(r[1], r[4]) for r in rx.recv_records()] == [(2, b"b")]
+
+
+def test_a_member_that_reads_without_blocking_gets_no_wakeups(channel):
+    with can.Bus(interface="localcan", channel=channel) as poller, \
+            can.Bus(interface="localcan", channel=channel) as tx:
+        for k in range(50):
+            tx.send_records([(k, 0, 0, b"")])
+        assert len(poller.recv_records()) == 50
+        with pytest.raises(BlockingIOError):
+            poller._wake.recv(64)  # nothing queued: nobody woke it
+
+
+def test_a_blocked_receiver_is_woken_by_the_sender_not_by_its_poll_bound(channel, monkeypatch):
+    monkeypatch.setattr(localcan, "_WAIT_S", 30.0)  # a lost wake-up would now cost 30 s
+    with can.Bus(interface="localcan", channel=channel) as rx, \
+            can.Bus(interface="localcan", channel=channel) as tx:
+        for k in range(5):
+            got = []
+            waiter = threading.Thread(target=lambda: got.append(rx.recv(20.0)))
+            waiter.start()
+            time.sleep(0.05)  # it is in poll() by now
+            start = time.monotonic()
+            tx.send(can.Message(arbitration_id=0x40 + k, data=b"", is_extended_id=False))
+            waiter.join(10.0)
+            assert got and got[0].arbitration_id == 0x40 + k
+            assert time.monotonic() - start < 5.0
+            assert rx._ring[rx._flag] == 0  # no longer waiting
+
+
+def test_another_ring_layout_is_refused_in_one_line(channel):
+    folder = bus_directory(channel)
+    (folder / ".ring").write_bytes(b"x" * 100)
+    with pytest.raises(can.CanInitializationError, match="another layout"):
+        can.Bus(interface="localcan", channel=channel)
+    assert [p.name for p in folder.iterdir() if p.name.startswith("m-")] == []
+
+
+@settings(max_examples=300, deadline=None)
+@given(arbitration_id=st.integers(0, 0x1FFFFFFF), extended=st.booleans(),
+       filters=st.lists(st.fixed_dictionaries(
+           {"can_id": st.integers(0, 0x1FFFFFFF), "can_mask": st.integers(0, 0x1FFFFFFF)},
+           optional={"extended": st.booleans()}), max_size=3))
+def test_record_filters_follow_python_cans_rule(arbitration_id, extended, filters):
+    bus = can.Bus(interface="virtual", channel="filters-rule", can_filters=filters or None)
+    try:
+        msg = can.Message(arbitration_id=arbitration_id, is_extended_id=extended, data=b"")
+        assert accepts(filters, arbitration_id, FLAG_EXTENDED if extended else 0) == bus._matches_filters(msg)
+    finally:
+        bus.shutdown()
