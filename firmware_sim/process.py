@@ -46,15 +46,35 @@ class Simulator:
                            config.simulation.initial_pose, config.simulation.initial_velocity)
         self.send_errors = 0
         self.stopping = False
+        self.outbox: list = []  # (frame id, data) to send at the end of the step
+        self._send_records = getattr(bus, "send_records", None)
 
     # -- frames ------------------------------------------------------------------
 
     def send_raw(self, frame_id: int, data: bytes) -> None:
-        try:
-            self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
-            self.boards.counters.frames_out += 1
-        except can.CanError:
-            self.send_errors += 1
+        """Queue one frame; :meth:`flush` puts a step's frames on the bus together."""
+        self.outbox.append((frame_id, data))
+
+    def flush(self) -> None:
+        """Send the queued frames in order: one hold of the bus lock where the bus has
+        ``send_records`` (localcan), else one ``send`` each."""
+        frames, self.outbox = self.outbox, []
+        if not frames:
+            return
+        counters = self.boards.counters
+        if self._send_records is not None:
+            try:
+                self._send_records([(frame_id, 0, len(data), data) for frame_id, data in frames])
+                counters.frames_out += len(frames)
+            except can.CanError:
+                self.send_errors += len(frames)
+            return
+        for frame_id, data in frames:
+            try:
+                self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+                counters.frames_out += 1
+            except can.CanError:
+                self.send_errors += 1
 
     def send(self, node: int, message) -> None:
         if self.injector.silent(node, self.now):
@@ -139,7 +159,9 @@ class Simulator:
                 if hb_ticks and any(k % hb_ticks == 0 for k in crossed):
                     self.send_heartbeats(self.node_ids)
                 tick = due
+            self.flush()
             sleep_until(start + (tick + 1) * FIRMWARE_TICK_S)
+        self.flush()
 
     def run_lockstep(self, duration_s: float | None = None) -> None:
         sim = self.config.firmware_sim
@@ -153,6 +175,7 @@ class Simulator:
             self.now = now
             if duration_s is not None and now >= duration_s:
                 break
+            self.flush()
             msg = self.bus.recv(0.1)
             if msg is None:
                 continue
@@ -172,6 +195,7 @@ class Simulator:
                 self.send_encoders()
                 if fired or (hb_steps and steps % hb_steps == 0):
                     self.send_heartbeats(self.node_ids)
+        self.flush()
 
     def summary(self) -> dict:
         return {
