@@ -204,7 +204,7 @@ class DaemonConfig:
     cpu_affinity: list[int] = field(default_factory=list)  # e.g. [1]; empty: any CPU
     lock_memory: bool = False  # mlockall
     timer_slack_ns: int = 1000
-    spin_s: float = 0.0  # sleep to this long before each deadline, then spin
+    spin_s: float = 0.0  # sleep to this long before each deadline, then spin (handling frames as they arrive)
     freeze_gc: bool = True  # no garbage collection inside the running loop
     status_interval_s: float = 5.0  # systemd STATUS= updates
 

@@ -36,7 +36,7 @@ from .errors import BusError, ControlFault, OmrError
 from .estimation import WheelOdometry
 from .hardware import OdriveAxes
 from .logread import run_metadata
-from .logproc import FLAG_ERROR, FLAG_EXTENDED, FLAG_RTR, LogClient
+from .logproc import LogClient
 from .model import RobotModel
 from .runstats import RunStats
 from .replay import SUMMARY_METADATA
@@ -44,6 +44,8 @@ from .sdnotify import Notifier
 from .trajectories import Hold, check_condition_14, make_trajectory
 
 EXIT_OK, EXIT_FAULT = 0, 3
+_CLOSED_LOOP = AxisState.CLOSED_LOOP_CONTROL
+_LAST_READ_BEFORE_DEADLINE_S = 30e-6  # a read that handles a tick's frames takes about 10 us
 
 
 @dataclass
@@ -93,7 +95,7 @@ class Daemon:
         self.log: LogClient | None = None
         self.hw: OdriveAxes | None = None
         self.t0_wall = time.time()
-        self._last_counts: list = []
+        self._checked = False  # a first check has taken the encoder counts
         self._sim_time = 0.0  # lockstep: the time of the tick being waited for [s]
         self.log_failed_at: float | None = None
         self.stale_ticks = 0
@@ -109,12 +111,9 @@ class Daemon:
             self.log.add(("e", time.time_ns(), time.time() - self.t0_wall, level, name, detail))
             self.log.flush()
 
-    def _tap(self, direction: str, msg) -> None:
+    def _tap(self, direction: int, records: list) -> None:
         if self.log is not None:
-            flags = (FLAG_EXTENDED if msg.is_extended_id else 0) | (FLAG_RTR if msg.is_remote_frame else 0) \
-                | (FLAG_ERROR if msg.is_error_frame else 0)
-            self.log.add(("f", 1 if direction == "tx" else 0, msg.timestamp, msg.arbitration_id, flags,
-                          msg.dlc, bytes(msg.data)))
+            self.log.add(("f", direction, records))
 
     def _transition(self, state: str, detail: str = "") -> None:
         self.state = state
@@ -172,49 +171,61 @@ class Daemon:
         between ticks); stale data is caught by the lockstep timeout instead."""
         d = self.config.daemon
         ages = not self.options.lockstep
-        for axis in self.hw.axes.values():
-            age = now - axis.encoder_time
-            if ages and age > d.max_encoder_age_s:
-                raise ControlFault(f"encoder data of node {axis.node_id} is {age * 1e3:.1f} ms old "
-                                   f"(limit {d.max_encoder_age_s * 1e3:.1f} ms)")
+        max_age, max_silence, burst = d.max_encoder_age_s, d.heartbeat_timeout_s, d.max_inconsistent_per_s
+        new, stale = 0, False
+        for axis in self.hw.axis_list:
+            if ages and now - axis.encoder_time > max_age:
+                raise ControlFault(f"encoder data of node {axis.node_id} is {(now - axis.encoder_time) * 1e3:.1f} ms "
+                                   f"old (limit {max_age * 1e3:.1f} ms)")
             if axis.axis_error:
                 raise ControlFault(f"node {axis.node_id} reports axis error 0x{axis.axis_error:08X}")
-            if axis.axis_state != AxisState.CLOSED_LOOP_CONTROL:
+            if axis.axis_state != _CLOSED_LOOP:
                 raise ControlFault(f"node {axis.node_id} left closed loop (axis state {axis.axis_state})")
-            hb_age = now - axis.heartbeat_time
-            if ages and hb_age > d.heartbeat_timeout_s:
-                raise ControlFault(f"no heartbeat from node {axis.node_id} for {hb_age * 1e3:.0f} ms")
+            if ages and now - axis.heartbeat_time > max_silence:
+                raise ControlFault(f"no heartbeat from node {axis.node_id} for "
+                                   f"{(now - axis.heartbeat_time) * 1e3:.0f} ms")
             times = axis.inconsistent_times
-            if len(times) > d.max_inconsistent_per_s and now - times[-1 - d.max_inconsistent_per_s] < 1.0:
+            if len(times) > burst and now - times[-1 - burst] < 1.0:
                 raise ControlFault(f"inconsistent encoder data on node {axis.node_id}: more than "
-                                   f"{d.max_inconsistent_per_s} estimates in 1 s did not fit its motion "
+                                   f"{burst} estimates in 1 s did not fit its motion "
                                    "(a second board with this node id, or a corrupt link)")
-        if ages:  # sporadic loss rides through; sustained loss below the age limit does not
-            counts = [a.encoder_count for a in self.hw.axes.values()]
-            if self._last_counts:
-                new = sum(counts) - sum(self._last_counts)
-                self.stale_ticks += any(c == p for c, p in zip(counts, self._last_counts))
-                # frames received against frames due, averaged over about a second: late
-                # frames (jitter) make up for their tick, lost ones do not
-                self.loss += (1.0 - new / self._expected_per_tick - self.loss) * self.period
-                if self.loss > d.max_encoder_loss:
-                    raise ControlFault(f"encoder loss {self.loss:.0%} of estimates over the last second "
-                                       f"(limit {d.max_encoder_loss:.0%})")
-            self._last_counts = counts
+            count = axis.encoder_count
+            new += count - axis.checked_count
+            stale = stale or count == axis.checked_count
+            axis.checked_count = count
+        if ages and self._checked:  # sporadic loss rides through; sustained loss below the age limit does not
+            self.stale_ticks += stale
+            # frames received against frames due, averaged over about a second: late
+            # frames (jitter) make up for their tick, lost ones do not
+            self.loss += (1.0 - new / self._expected_per_tick - self.loss) * self.period
+            if self.loss > d.max_encoder_loss:
+                raise ControlFault(f"encoder loss {self.loss:.0%} of estimates over the last second "
+                                   f"(limit {d.max_encoder_loss:.0%})")
+        self._checked = True
 
-    def _tick(self, tick: int, now: float) -> None:
-        """One read -> update -> write, after hw.read(). Real-time path."""
+    def _tick(self, tick: int, now: float):
+        """One read -> update -> write, after hw.read(). Real-time path.
+
+        Returns what the bookkeeping after the write (:meth:`_record`) needs."""
         self._check_axes(now)
         angles, speeds = self.hw.wheel_state()
         q, qdot = self.odometry.update(angles, speeds)
         t = tick * self.period
         ref = self.reference.sample(t)
         out = self.controller.update(q, qdot, ref)
-        lim = self.limit
-        tau = tuple(-lim if x < -lim else lim if x > lim else x for x in out.tau)
-        if not all(map(math.isfinite, q + qdot + tau)):
+        lim, (t0, t1, t2) = self.limit, out.tau
+        tau = (-lim if t0 < -lim else lim if t0 > lim else t0, -lim if t1 < -lim else lim if t1 > lim else t1,
+               -lim if t2 < -lim else lim if t2 > lim else t2)
+        # a NaN or an infinity anywhere makes the sum non-finite (finite values overflow it only
+        # beyond 1e307, which is a fault as well)
+        if not math.isfinite(q[0] + q[1] + q[2] + qdot[0] + qdot[1] + qdot[2] + tau[0] + tau[1] + tau[2]):
             raise ControlFault(f"NaN or infinity in state or command at t = {t:.3f} s")
         self.hw.write(tau)
+        return t, q, qdot, ref, tau, out
+
+    def _record(self, step) -> None:
+        """The bookkeeping of a tick, after its torques are on the bus."""
+        t, q, qdot, ref, tau, out = step
         self.stats.frames["torque_commands"] += 3
         if self.log is not None:
             self.log.add(("s", time.time_ns(), t, q, qdot, ref.q, ref.qdot, tau, out.tau_ct, out.tau_lv,
@@ -236,14 +247,20 @@ class Daemon:
         tick = 0
         spin = d.spin_s
         log = self.log
+        read, monotonic = hw.read, time.monotonic
         while True:
             deadline = start + tick * period
-            rt.sleep_until(deadline, spin)
-            wake = hw.read()
+            rt.sleep_until(deadline - spin)
+            # the spin: frames are handled as they arrive, until a read could delay the wake-up
+            while (now := monotonic()) < deadline:
+                if deadline - now > _LAST_READ_BEFORE_DEADLINE_S:
+                    read()
+            wake = read()
             lateness = wake - deadline
-            self._tick(tick, wake)
-            done = time.monotonic()
-            compute = done - wake
+            step = self._tick(tick, wake)
+            done = monotonic()
+            compute = done - wake  # read, update, write: from the deadline's data to torques on the bus
+            self._record(step)
             # an overrun skips the ticks whose deadlines passed, it never bursts
             next_tick = tick + 1
             missed = max(0, int((done - start) / period) - next_tick + 1)
@@ -285,8 +302,9 @@ class Daemon:
             hw.read()  # anything else queued (heartbeats)
             seen = [a.encoder_count for a in axes]
             wake = time.monotonic()
-            self._tick(tick, self._sim_time)
+            step = self._tick(tick, self._sim_time)
             compute = time.monotonic() - wake
+            self._record(step)
             self.stats.add_timing(0.0, compute * 1e6, 0)
             if self.log is not None:
                 self.log.add(("t", time.time_ns(), tick, 0.0, compute * 1e6, 0))
@@ -322,7 +340,7 @@ class Daemon:
                                     cfg.controller.upper_bounds, "lockstep" if self.options.lockstep else "realtime")
                 self.log = LogClient(cfg.logging.folder, self.options.log, cfg.source, cfg.text,
                                      cfg.logging.chunk_interval_s, cfg.logging.rotate_bytes, cfg.logging.rotate_s,
-                                     info)
+                                     info, loop_cpus=d.cpu_affinity)
             self._realtime_setup()
             for warning in self.warnings:
                 self.event("warning", "realtime", warning)

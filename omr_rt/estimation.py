@@ -7,7 +7,7 @@ the middle of the increment. Real-time safe: floats and tuples only.
 
 from __future__ import annotations
 
-from .model import RobotModel, Vec3
+from .model import RobotModel, Vec3, rotate
 
 
 class WheelOdometry:
@@ -23,11 +23,11 @@ class WheelOdometry:
         if self._last_angles is not None:
             last = self._last_angles
             increment = (wheel_angles[0] - last[0], wheel_angles[1] - last[1], wheel_angles[2] - last[2])
-            phi = self.pose[2]
-            # the heading change first, then the translation at the mid heading
-            dphi = model.body_velocity(phi, increment)[2]
-            dx, dy, dp = model.body_velocity(phi + 0.5 * dphi, increment)
             p = self.pose
+            # the increment in the robot's frame; its heading change does not depend on the heading,
+            # and the translation is taken at the mid heading
+            body = model.body_frame_velocity(increment)
+            dx, dy, dp = rotate(p[2] + 0.5 * body[2], body)
             self.pose = (p[0] + dx, p[1] + dy, p[2] + dp)
         self._last_angles = wheel_angles
         self.velocity = model.body_velocity(self.pose[2], wheel_speeds)

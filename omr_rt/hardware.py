@@ -7,9 +7,12 @@ and axis errors; ``write`` sends one Set_Input_Torque per axis. Start-up and
 stop follow ODrive's own ROS 2 plugin: Clear_Errors, closed loop, torque mode;
 zero torque and IDLE at the end.
 
-Every frame seen or sent is handed to ``tap(direction, msg)`` (the logger).
-``read`` and ``write`` run inside the real-time loop: no blocking, no logging;
-they allocate only the frames themselves.
+Every frame seen or sent is handed to ``tap(direction, records)`` (the logger;
+direction 0 received, 1 sent; a list of records as in :mod:`omr_rt.frames`,
+one call per read or write). ``read``
+and ``write`` run inside the real-time loop: no blocking, no logging; they
+allocate only the frame records. On a bus with ``recv_records`` and
+``send_records`` (``localcan``) no ``can.Message`` is built at all.
 """
 
 from __future__ import annotations
@@ -24,6 +27,11 @@ import can
 from . import cansimple as cs
 from .config import CanConfig
 from .errors import BusError, ProtocolError
+from .frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_RTR, from_message, to_message
+
+RX, TX = 0, 1
+_FOREIGN = FLAG_ERROR | FLAG_RTR | FLAG_EXTENDED
+_TWO_PI = cs.TWO_PI
 
 _ENCODER, _HEARTBEAT, _TORQUE = cs.EncoderEstimates.CMD, cs.Heartbeat.CMD, cs.SetInputTorque.CMD
 _ENCODER_LAYOUT, _TORQUE_LAYOUT = cs.ENCODER_LAYOUT, cs.TORQUE_LAYOUT
@@ -38,6 +46,7 @@ class AxisFeedback:
     wheel_speed_rad_s: float = 0.0
     encoder_time: float = -math.inf
     encoder_count: int = 0
+    checked_count: int = 0  # encoder_count at the daemon's last check
     axis_state: int = cs.AxisState.UNDEFINED
     axis_error: int = 0
     heartbeat_time: float = -math.inf
@@ -70,39 +79,45 @@ class OdriveAxes:
         self.units = cs.WheelUnits(cfg.gear_ratio)
         self.node_ids = tuple(cfg.node_ids)
         self.axes = {n: AxisFeedback(n) for n in self.node_ids}
-        self._index = {n: i for i, n in enumerate(self.node_ids)}
-        self.tap = tap or (lambda direction, msg: None)
+        self.axis_list = tuple(self.axes[n] for n in self.node_ids)  # in wheel order 1, 2, 3
+        self.tap = tap or (lambda direction, records: None)
         self.clock = clock
         self.rx = self.tx = self.invalid = self.foreign = self.inconsistent = 0
         self.send_errors = 0
         pad = b"\0" * (cfg.torque_frame_bytes - 4)
         self._torque_pad = pad
         self._torque_ids = tuple(cs.arbitration_id(n, _TORQUE) for n in self.node_ids)
-        self._send_batch = getattr(bus, "send_batch", None)  # localcan: one lock for a tick's frames
-        self._recv_batch = getattr(bus, "recv_batch", None)  # localcan: one drain for a tick's frames
+        self._send_records = getattr(bus, "send_records", None)  # localcan: no can.Message on the hot path
+        self._recv_records = getattr(bus, "recv_records", None)
 
     # -- frames -------------------------------------------------------------------
 
     def _send(self, frame_id: int, data: bytes = b"", rtr: bool = False) -> None:
-        self._send_frames([can.Message(arbitration_id=frame_id, data=data, is_extended_id=False,
-                                       is_remote_frame=rtr, dlc=8 if rtr else len(data))])
+        self._send_frames([(frame_id, FLAG_RTR if rtr else 0, 8 if rtr else len(data), data)])
 
     def send_message(self, node_id: int, message) -> None:
         self._send(*cs.encode(node_id, message))
 
     def handle(self, msg: can.Message, now: float) -> None:
-        """One received frame. Bad input is counted, never raised."""
+        """One received python-can message; see :meth:`handle_record`."""
+        self.handle_record(from_message(msg), now)
+
+    def handle_record(self, record: tuple, now: float) -> None:
+        """One received frame record (``now``: receive time [s]). Bad input is counted, never raised."""
+        self.tap(RX, [record])
+        self._handle(record, now)
+
+    def _handle(self, record: tuple, now: float) -> None:
         self.rx += 1
-        self.tap("rx", msg)
-        if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
+        _, arbitration_id, flags, _, data = record
+        if flags & _FOREIGN:
             self.foreign += 1
             return
-        node, cmd = msg.arbitration_id >> 5, msg.arbitration_id & 0x1F
-        axis = self.axes.get(node)
+        axis = self.axes.get(arbitration_id >> 5)
         if axis is None:
             self.foreign += 1
             return
-        data = msg.data
+        cmd = arbitration_id & 0x1F
         if cmd == _ENCODER:
             if len(data) < 8:
                 self.invalid += 1
@@ -114,15 +129,17 @@ class OdriveAxes:
             # accept what continues the last accepted estimate, or the last received one (a
             # real jump after a gap); reject the rest: a corrupt frame, or a second source
             previous, axis.received = axis.received, (pos, vel, now)
-            if axis.accepted is not None and not _fits(axis.accepted, pos, vel, now, self.encoder_period_s) \
+            accepted = axis.accepted
+            if accepted is not None and not _fits(accepted, pos, vel, now, self.encoder_period_s) \
                     and (previous is None or not _fits(previous, pos, vel, now, self.encoder_period_s)):
                 axis.inconsistent += 1
                 axis.inconsistent_times.append(now)
                 self.inconsistent += 1
                 return
-            axis.accepted = (pos, vel, now)
-            axis.wheel_angle_rad = self.units.wheel_angle(pos)
-            axis.wheel_speed_rad_s = self.units.wheel_speed(vel)
+            axis.accepted = axis.received
+            gear = self.cfg.gear_ratio  # as WheelUnits: rev at the motor -> rad at the wheel
+            axis.wheel_angle_rad = pos * _TWO_PI / gear
+            axis.wheel_speed_rad_s = vel * _TWO_PI / gear
             axis.encoder_time = now
             axis.encoder_count += 1
         elif cmd == _HEARTBEAT:
@@ -134,7 +151,7 @@ class OdriveAxes:
             axis.axis_state, axis.axis_error, axis.heartbeat_time = hb.axis_state, hb.axis_error, now
         else:
             try:
-                cs.decode(msg.arbitration_id, bytes(data))
+                cs.decode(arbitration_id, bytes(data))
             except ProtocolError:
                 self.invalid += 1
             # other valid frames (our own commands echoed, Get_Error answers) need no action
@@ -144,16 +161,18 @@ class OdriveAxes:
     def read(self) -> float:
         """Drain the receive queue without blocking; returns the time of the read."""
         now = self.clock()
-        if self._recv_batch is not None:
-            for msg in self._recv_batch():
-                self.handle(msg, now)
-            return now
-        recv = self.bus.recv
-        while True:
-            msg = recv(0.0)
-            if msg is None:
-                return now
-            self.handle(msg, now)
+        if self._recv_records is not None:
+            records = self._recv_records()
+        else:
+            records, recv = [], self.bus.recv
+            while (msg := recv(0.0)) is not None:
+                records.append(from_message(msg))
+        if records:
+            self.tap(RX, records)
+            handle = self._handle
+            for record in records:
+                handle(record, now)
+        return now
 
     def wait(self, timeout: float) -> bool:
         """Block up to ``timeout`` for one frame (lockstep and start-up); True if one came."""
@@ -165,32 +184,31 @@ class OdriveAxes:
 
     def wheel_state(self):
         """(wheel angles [rad], wheel speeds [rad/s]) in wheel order 1, 2, 3."""
-        axes = [self.axes[n] for n in self.node_ids]
-        return (tuple(a.wheel_angle_rad for a in axes), tuple(a.wheel_speed_rad_s for a in axes))
+        a, b, c = self.axis_list
+        return ((a.wheel_angle_rad, b.wheel_angle_rad, c.wheel_angle_rad),
+                (a.wheel_speed_rad_s, b.wheel_speed_rad_s, c.wheel_speed_rad_s))
 
     def write(self, wheel_torques) -> None:
         """Send one Set_Input_Torque per axis (wheel torques [N m], already limited)."""
-        motor = self.units.motor_torque
-        pad = self._torque_pad
-        frames = [can.Message(arbitration_id=frame_id, data=_TORQUE_LAYOUT.pack(motor(torque)) + pad,
-                              is_extended_id=False) for frame_id, torque in zip(self._torque_ids, wheel_torques)]
-        self._send_frames(frames)
+        gear, pad, pack = self.cfg.gear_ratio, self._torque_pad, _TORQUE_LAYOUT.pack
+        size = 4 + len(pad)
+        self._send_frames([(frame_id, 0, size, pack(torque / gear) + pad)
+                           for frame_id, torque in zip(self._torque_ids, wheel_torques)])
 
-    def _send_frames(self, frames) -> None:
+    def _send_frames(self, records) -> None:
+        """Send ``(arbitration_id, flags, dlc, data)`` records in order and tap them."""
         try:
-            if self._send_batch is not None:
-                self._send_batch(frames)
+            if self._send_records is not None:
+                stamp = self._send_records(records)
             else:
-                for msg in frames:
-                    self.bus.send(msg)
+                for arbitration_id, flags, dlc, data in records:
+                    self.bus.send(to_message((0.0, arbitration_id, flags, dlc, data), is_rx=False))
+                stamp = time.time()
         except can.CanError as exc:
             self.send_errors += 1
             raise BusError(f"CAN send failed: {exc}") from exc
-        stamp = time.time()
-        for msg in frames:
-            self.tx += 1
-            msg.timestamp = stamp
-            self.tap("tx", msg)
+        self.tx += len(records)
+        self.tap(TX, [(stamp, arbitration_id, flags, dlc, data) for arbitration_id, flags, dlc, data in records])
 
     # -- lifecycle -------------------------------------------------------------------
 

@@ -9,7 +9,7 @@ daemon is killed, since the kernel closes the socket then. It ignores SIGINT
 and SIGTERM: the daemon decides when logging ends.
 
 Records (tuples, pickled per batch):
-  ("f", direction, timestamp_s, arbitration_id, flags, dlc, data)  a CAN frame; direction 0 rx, 1 tx
+  ("f", direction, [(timestamp_s, arbitration_id, flags, dlc, data), ...])  CAN frames; direction 0 rx, 1 tx
   ("s", wall_ns, t, q, qdot, q_d, qdot_d, tau, tau_ct, tau_lv, f, a)  a control step
   ("t", wall_ns, tick, wake_latency_us, compute_us, missed)  loop timing
   ("e", wall_ns, t, level, event, detail)  a lifecycle event or fault
@@ -28,10 +28,10 @@ import time
 from pathlib import Path
 
 from .errors import LogError
+from .frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_RTR
 from .logread import RUN_METADATA
 from .mcaplog import LogWriter, frame_message, state_message
 
-FLAG_EXTENDED, FLAG_RTR, FLAG_ERROR = 1, 2, 4
 BACKLOG_BATCHES = 10_000  # about 10 s of ticks at 1 kHz before records are dropped
 
 
@@ -77,10 +77,10 @@ def write_records(writer: LogWriter, records) -> None:
     for rec in records:
         kind = rec[0]
         if kind == "f":
-            _, direction, stamp, ident, flags, dlc, data = rec
-            add("/can/tx" if direction else "/can/rx", int(stamp * 1e9),
-                frame_message(stamp, ident, data, bool(flags & FLAG_RTR), bool(flags & FLAG_EXTENDED),
-                              bool(flags & FLAG_ERROR), dlc))
+            topic = "/can/tx" if rec[1] else "/can/rx"
+            for stamp, ident, flags, dlc, data in rec[2]:
+                add(topic, int(stamp * 1e9), frame_message(stamp, ident, data, bool(flags & FLAG_RTR),
+                                                           bool(flags & FLAG_EXTENDED), bool(flags & FLAG_ERROR), dlc))
         elif kind == "s":
             add("/omr/state", rec[1], state_message(*rec[2:]))
         elif kind == "t":
@@ -94,15 +94,25 @@ def write_records(writer: LogWriter, records) -> None:
             writer.add_metadata(rec[1], rec[2])
 
 
-def logger_main(sock: socket.socket, files_args: tuple) -> int:
+def background_cpus(loop_cpus) -> set[int]:
+    """The CPUs for background work: all but the loop's, unless that leaves none."""
+    every = set(range(os.cpu_count() or 1))
+    return (every - set(loop_cpus)) or every
+
+
+def logger_main(sock: socket.socket, files_args: tuple, loop_cpus=()) -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    try:  # a background job: never compete with the loop
-        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-        os.sched_setaffinity(0, range(os.cpu_count() or 1))
-        os.nice(10)
-    except (OSError, AttributeError):
-        pass
+    # a background job: never compete with the loop, nor run on its CPU while it sleeps
+    # (the logger's JSON and compression would evict the loop's code and data from the caches)
+    # SCHED_IDLE: it runs only when its CPUs have nothing else to do, so it never preempts
+    # the simulator or another process that holds the bus lock
+    for step in (lambda: os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0)),
+                 lambda: os.sched_setaffinity(0, background_cpus(loop_cpus))):
+        try:
+            step()
+        except (OSError, AttributeError):
+            pass
     files = _Files(*files_args)
     try:
         while True:
@@ -128,7 +138,7 @@ class LogClient:
     """The loop's end: ``add`` records during a tick, ``flush`` once per tick."""
 
     def __init__(self, folder, explicit, config_source, config_text, chunk_interval_s=1.0,
-                 rotate_bytes=0, rotate_s=0.0, run_info=None):
+                 rotate_bytes=0, rotate_s=0.0, run_info=None, loop_cpus=()):
         parent, child = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         self.first_path = log_path(folder, time.time(), 0, explicit)
         try:
@@ -143,7 +153,7 @@ class LogClient:
             parent.close()
             code = 1
             try:
-                code = logger_main(child, args)
+                code = logger_main(child, args, loop_cpus)
             finally:
                 os._exit(code)
         child.close()

@@ -58,7 +58,7 @@ def _matTvec(m: Mat3, v: Vec3) -> Vec3:
     return (a * x + d * y + g * z, b * x + e * y + h * z, c * x + f * y + i * z)
 
 
-def _rotate(phi: float, v: Vec3) -> Vec3:
+def rotate(phi: float, v: Vec3) -> Vec3:
     """blkdiag(Rot(phi), 1) v."""
     c, s = math.cos(phi), math.sin(phi)
     x, y, z = v
@@ -120,7 +120,7 @@ class RobotModel:
     def input_matrix(self, phi: float) -> Mat3:
         """B(phi) of eq. (2) [1/m]: rows x, y, phi; columns wheels 1-3."""
         c0, c1, c2 = zip(*self.input_matrix_body)
-        cols = (_rotate(phi, c0), _rotate(phi, c1), _rotate(phi, c2))
+        cols = (rotate(phi, c0), rotate(phi, c1), rotate(phi, c2))
         return tuple(zip(*cols))  # type: ignore[return-value]
 
     def input_matrix_inverse(self, phi: float) -> Mat3:
@@ -139,11 +139,11 @@ class RobotModel:
 
     def generalized_force(self, phi: float, tau: Vec3) -> Vec3:
         """B(phi) tau [N, N, N m] from wheel torques tau [N m]. Real-time safe."""
-        return _rotate(phi, _matvec(self.input_matrix_body, tau))
+        return rotate(phi, _matvec(self.input_matrix_body, tau))
 
     def wheel_torques(self, phi: float, force: Vec3) -> Vec3:
         """B(phi)^-1 force: the wheel torques [N m] that produce ``force``. Real-time safe."""
-        return _matvec(self.input_matrix_body_inverse, _rotate(-phi, force))
+        return _matvec(self.input_matrix_body_inverse, rotate(-phi, force))
 
     def forward_dynamics(self, q: Vec3, qdot: Vec3, tau: Vec3) -> Vec3:
         """qddot = M^-1 (B tau - C qdot), from eq. (1). Real-time safe."""
@@ -154,8 +154,13 @@ class RobotModel:
 
     def wheel_speeds(self, phi: float, qdot: Vec3) -> Vec3:
         """thetadot = B(phi)^T qdot [rad/s]: the rolling constraint. Real-time safe."""
-        return _matTvec(self.input_matrix_body, _rotate(-phi, qdot))
+        return _matTvec(self.input_matrix_body, rotate(-phi, qdot))
 
     def body_velocity(self, phi: float, wheel_speeds: Vec3) -> Vec3:
         """qdot = B(phi)^-T thetadot [m/s, m/s, rad/s]: the daemon's estimator. Real-time safe."""
-        return _rotate(phi, _matTvec(self.input_matrix_body_inverse, wheel_speeds))
+        return rotate(phi, _matTvec(self.input_matrix_body_inverse, wheel_speeds))
+
+    def body_frame_velocity(self, wheel_speeds: Vec3) -> Vec3:
+        """B(0)^-T thetadot: the velocity in the robot's own frame; ``rotate(phi, .)`` of it is
+        :meth:`body_velocity`, and its heading rate does not depend on phi. Real-time safe."""
+        return _matTvec(self.input_matrix_body_inverse, wheel_speeds)

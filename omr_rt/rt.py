@@ -69,16 +69,13 @@ def freeze_garbage_collection() -> None:
     gc.disable()
 
 
-def sleep_until(deadline: float, spin_s: float = 0.0) -> None:
-    """Sleep until time.monotonic() >= deadline; spin the last ``spin_s`` seconds.
+def sleep_until(deadline: float) -> None:
+    """Sleep until about ``deadline`` (time.monotonic() [s]); returns at once if it passed.
 
-    Spinning trades CPU for lateness: with SCHED_FIFO, sleeping to 300 us before
-    the deadline and spinning gave a p99 of about 75 us here, against about
-    500 us for sleeping alone.
+    Sleeping alone ends 50-500 us late here (timer slack, wake-up); the daemon
+    sleeps to ``spin_s`` before its deadline and spins the rest, which with
+    SCHED_FIFO gave a lateness p99 of about 5-75 us on the project's machines.
     """
-    remaining = deadline - time.monotonic() - spin_s
+    remaining = deadline - time.monotonic()
     if remaining > 0:
         time.sleep(remaining)
-    if spin_s > 0:
-        while time.monotonic() < deadline:
-            pass

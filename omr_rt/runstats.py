@@ -6,12 +6,15 @@ same methods from a log's channels. Constant memory either way.
 
 from __future__ import annotations
 
+from array import array
+
 import numpy as np
 
 from .metrics import SummaryAccumulator
 from .timing import Histogram
 
-SUMMARY_BLOCK = 1000  # states summarised at a time (numpy), once a second at 1 kHz
+SUMMARY_BLOCK = 1000  # states summarised at a time (numpy), once a second at 1 kHz: about 0.1 ms
+_FIELDS = 13  # t, q (3), qdot (3), q_d (3), tau (3)
 
 
 class RunStats:
@@ -23,7 +26,7 @@ class RunStats:
         self.ticks = self.deadline_misses = self.skipped_ticks = 0
         self.frames = {"rx": 0, "tx": 0, "invalid": 0, "dropped": 0, "torque_commands": 0, "foreign": 0,
                        "inconsistent": 0}
-        self._block: list = []
+        self._block = array("d")  # SUMMARY_BLOCK rows of _FIELDS floats
 
     def add_timing(self, wake_latency_us: float, compute_us: float, missed: int) -> None:
         """One tick: a deadline miss is a wake-up later than half a period. Real-time safe."""
@@ -37,15 +40,19 @@ class RunStats:
     def add_state(self, t, q, qdot, q_d, tau) -> None:
         """One control step (tuples); summarised a block at a time."""
         block = self._block
-        block.append((t, q, qdot, q_d, tau))
-        if len(block) >= SUMMARY_BLOCK:
+        block.append(t)
+        block.extend(q)
+        block.extend(qdot)
+        block.extend(q_d)
+        block.extend(tau)
+        if len(block) >= SUMMARY_BLOCK * _FIELDS:
             self.flush()
 
     def flush(self) -> None:
         if self._block:
-            t, q, qdot, qd, tau = zip(*self._block)
-            self.summary.add(np.array(t), np.array(q), np.array(qdot), np.array(qd), np.array(tau))
-            self._block = []
+            rows = np.frombuffer(self._block, dtype=float).reshape(-1, _FIELDS)
+            self.summary.add(rows[:, 0], rows[:, 1:4], rows[:, 4:7], rows[:, 7:10], rows[:, 10:13])
+            self._block = array("d")
 
     def result(self, **extra) -> dict:
         self.flush()

@@ -1,6 +1,10 @@
 """The hardware layer's judgement of encoder estimates, on the clock it is given."""
 
+import math
+import time
+
 import can
+import pytest
 
 from omr_rt import cansimple as cs
 from omr_rt.config import CanConfig
@@ -56,3 +60,33 @@ def test_a_jump_after_a_gap_costs_one_estimate():
         frame_id, data = cs.encode(0, cs.EncoderEstimates(pos, 0.64))
         hw.handle(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False), 0.5 + k * 0.001)
     assert hw.inconsistent == 1 and hw.axes[0].encoder_count == 12
+
+
+def _bus_pair(channel, interface):
+    return can.Bus(interface=interface, channel=channel), can.Bus(interface=interface, channel=channel)
+
+
+@pytest.mark.parametrize("interface", ["localcan", "virtual"])
+def test_read_and_write_move_whole_ticks_of_frames_with_records_or_messages(channel, interface):
+    """localcan takes the record path (no can.Message), virtual the python-can one: the same taps."""
+    board, host_bus = _bus_pair(channel, interface)
+    taps = []
+    hw = OdriveAxes(host_bus, CanConfig(), tap=lambda direction, records: taps.append((direction, records)))
+    assert (hw._recv_records is not None) == (interface == "localcan")
+    try:
+        for node in (0, 1, 2):
+            frame_id, data = cs.encode(node, cs.EncoderEstimates(0.25 * node, 0.5))
+            board.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+        time.sleep(0.05)
+        hw.read()
+        assert [(d, len(r)) for d, r in taps] == [(0, 3)]
+        assert [round(a.wheel_angle_rad, 6) for a in hw.axis_list] == [round(0.25 * n * 2 * math.pi, 6)
+                                                                        for n in (0, 1, 2)]
+        hw.write((0.5, -1.0, 2.0))
+        assert taps[-1][0] == 1 and [r[1] for r in taps[-1][1]] == [0x00E, 0x02E, 0x04E]
+        got = [board.recv(1.0) for _ in range(3)]
+        assert [cs.decode(m.arbitration_id, bytes(m.data))[1].torque_nm for m in got] == [0.5, -1.0, 2.0]
+        assert hw.rx == 3 and hw.tx == 3
+    finally:
+        board.shutdown()
+        host_bus.shutdown()

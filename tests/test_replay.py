@@ -22,7 +22,7 @@ def lockstep_log(tmp_path_factory):
     folder = tmp_path_factory.mktemp("replay")
     import os
     os.environ.setdefault("OMR_LOCALCAN_DIR", str(folder))
-    cfg = write_config(folder, "[logging]\nchunk_interval_s = 0.05\n")  # lockstep is fast: many chunks
+    cfg = write_config(folder, "[logging]\nchunk_interval_s = 0.02\n")  # lockstep is fast: many chunks
     sim = ProcessSim("replay-fixture", cfg, lockstep=True)
     code, summary, err = finish(start_daemon("replay-fixture", cfg, "--lockstep", "--duration", 3,
                                              log=folder / "run.mcap"))

@@ -93,3 +93,27 @@ def test_full_disk(tmp_path, channel, policy):
     else:
         assert summary["exit_reason"] == "stopped: logging failed"
         assert summary["ticks"] < 0.001 * (summary["log_failed_at_s"] * 1e3 + 200) * 1e3
+
+
+def test_the_logger_runs_as_an_idle_job_off_the_loops_cpu(tmp_path):
+    """The loop's CPU stays the loop's: the logger's JSON and zstd would evict its caches while it
+    sleeps, and at SCHED_IDLE the logger never preempts the simulator holding the bus lock."""
+    from omr_rt.logproc import LogClient, background_cpus
+
+    cpus = os.cpu_count() or 1
+    assert background_cpus([]) == set(range(cpus))
+    assert background_cpus(range(cpus)) == set(range(cpus))  # nothing left: anywhere
+    if cpus > 1:
+        assert background_cpus([cpus - 1]) == set(range(cpus - 1))
+    loop = [cpus - 1] if cpus > 1 else []
+    client = LogClient(tmp_path, tmp_path / "idle.mcap", "<test>", "", loop_cpus=loop)
+    try:
+        deadline = time.monotonic() + 10
+        while os.sched_getscheduler(client.pid) != os.SCHED_IDLE and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert os.sched_getscheduler(client.pid) == os.SCHED_IDLE
+        assert os.sched_getaffinity(client.pid) == background_cpus(loop)
+    finally:
+        assert client.close() == 0
+    log = McapLog(tmp_path / "idle.mcap")
+    assert list(log.messages()) == [] and log.finished  # an empty run, but a finished file
