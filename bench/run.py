@@ -259,7 +259,8 @@ def firmware_sim_cpu():
 def _daemon_run(seconds: float, logging: bool, channel: str, burners: int = 0) -> dict:
     """The daemon for ``seconds`` at 1 kHz against firmware-sim in real time, both as processes.
 
-    SCHED_FIFO 80, the loop pinned to CPU 1 and sleep-then-spin, where the system allows it
+    SCHED_FIFO 80, the loop pinned to CPU 1, mlockall and sleep-then-spin (as config/robot.toml), where the
+    system allows it
     (the run's "warnings" say what it did not); the simulator on CPU 0.
     """
     import json
@@ -273,6 +274,7 @@ def _daemon_run(seconds: float, logging: bool, channel: str, burners: int = 0) -
 [daemon]
 sched_fifo_priority = 80
 cpu_affinity = [1]
+lock_memory = true
 spin_s = 0.0003
 
 [logging]
@@ -323,16 +325,19 @@ def daemon():
     return rows
 
 
+# peak memory from VmHWM, the process's own high-water mark: ru_maxrss after exec keeps the
+# parent's (Linux carries it over exec), which here is the bench process's
+_PEAK_KIB = "int(next(l for l in open('/proc/self/status') if l.startswith('VmHWM')).split()[1])"
 _READ_OURS = """
-import resource, sys, time
+import sys, time
 from omr_rt.replay import report
 start = time.perf_counter()
 summary = report(sys.argv[1])
 elapsed = time.perf_counter() - start
-print(summary["recovered_messages"], elapsed, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
-"""
+print(summary["recovered_messages"], elapsed, PEAK)
+""".replace("PEAK", _PEAK_KIB)
 _READ_BASELINE = """
-import json, resource, sys, time
+import json, sys, time
 from mcap.reader import make_reader
 start = time.perf_counter()
 n = 0
@@ -341,8 +346,8 @@ with open(sys.argv[1], "rb") as fh:
         json.loads(message.data)
         n += 1
 elapsed = time.perf_counter() - start
-print(n, elapsed, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
-"""
+print(n, elapsed, PEAK)
+""".replace("PEAK", _PEAK_KIB)
 
 
 @section

@@ -13,8 +13,12 @@ axis leaving closed loop, a missing heartbeat, NaN in state or command): zero
 torque, axes IDLE, the reason logged, exit code 3.
 
 Real time: absolute deadlines on the monotonic clock; each tick records its
-wake-up lateness and compute time; an overrun skips the missed ticks and
-counts them. Lockstep: each tick waits for a fresh estimate from every axis
+wake-up lateness and compute time (read + update + write: from the deadline
+to the torques on the bus; the bookkeeping follows); an overrun skips the
+missed ticks and counts them. In the spin before a deadline the loop handles
+frames as they arrive, as a board's receive interrupt would, so the read at
+the deadline finds little left; the next tick's reference (a function of
+time alone) is sampled after the write. Lockstep: each tick waits for a fresh estimate from every axis
 instead of a deadline (paired with ``firmware-sim --lockstep``).
 """
 
@@ -96,6 +100,7 @@ class Daemon:
         self.hw: OdriveAxes | None = None
         self.t0_wall = time.time()
         self._checked = False  # a first check has taken the encoder counts
+        self._reference_ahead = (-1, None)  # (tick, reference sampled for it after the tick before)
         self._sim_time = 0.0  # lockstep: the time of the tick being waited for [s]
         self.log_failed_at: float | None = None
         self.stale_ticks = 0
@@ -111,9 +116,9 @@ class Daemon:
             self.log.add(("e", time.time_ns(), time.time() - self.t0_wall, level, name, detail))
             self.log.flush()
 
-    def _tap(self, direction: int, records: list) -> None:
+    def _tap(self, direction: int, records: list, stamp) -> None:
         if self.log is not None:
-            self.log.add(("f", direction, records))
+            self.log.add(("f", direction, records, stamp))
 
     def _transition(self, state: str, detail: str = "") -> None:
         self.state = state
@@ -211,7 +216,9 @@ class Daemon:
         angles, speeds = self.hw.wheel_state()
         q, qdot = self.odometry.update(angles, speeds)
         t = tick * self.period
-        ref = self.reference.sample(t)
+        ahead, ref = self._reference_ahead
+        if ahead != tick:  # not sampled ahead (the first tick, or ticks were skipped)
+            ref = self.reference.sample(t)
         out = self.controller.update(q, qdot, ref)
         lim, (t0, t1, t2) = self.limit, out.tau
         tau = (-lim if t0 < -lim else lim if t0 > lim else t0, -lim if t1 < -lim else lim if t1 > lim else t1,
@@ -221,16 +228,18 @@ class Daemon:
         if not math.isfinite(q[0] + q[1] + q[2] + qdot[0] + qdot[1] + qdot[2] + tau[0] + tau[1] + tau[2]):
             raise ControlFault(f"NaN or infinity in state or command at t = {t:.3f} s")
         self.hw.write(tau)
-        return t, q, qdot, ref, tau, out
+        return tick, t, q, qdot, ref, tau, out
 
     def _record(self, step) -> None:
         """The bookkeeping of a tick, after its torques are on the bus."""
-        t, q, qdot, ref, tau, out = step
+        tick, t, q, qdot, ref, tau, out = step
         self.stats.frames["torque_commands"] += 3
         if self.log is not None:
             self.log.add(("s", time.time_ns(), t, q, qdot, ref.q, ref.qdot, tau, out.tau_ct, out.tau_lv,
                           out.f, out.a))
         self.stats.add_state(t, q, qdot, ref.q, tau)
+        # the reference is a function of time alone: the next tick's is ready before its deadline
+        self._reference_ahead = (tick + 1, self.reference.sample((tick + 1) * self.period))
 
     def _run_realtime(self) -> None:
         hw, stats, period = self.hw, self.stats, self.period

@@ -7,9 +7,10 @@ and axis errors; ``write`` sends one Set_Input_Torque per axis. Start-up and
 stop follow ODrive's own ROS 2 plugin: Clear_Errors, closed loop, torque mode;
 zero torque and IDLE at the end.
 
-Every frame seen or sent is handed to ``tap(direction, records)`` (the logger;
-direction 0 received, 1 sent; a list of records as in :mod:`omr_rt.frames`,
-one call per read or write). ``read``
+Every frame seen or sent is handed to ``tap(direction, records, stamp)`` (the
+logger), one call per read or write: received frames (direction 0) as records
+of :mod:`omr_rt.frames` with ``stamp`` None; sent ones (direction 1) as
+``(arbitration_id, flags, dlc, data)`` with their common send ``stamp`` [s]. ``read``
 and ``write`` run inside the real-time loop: no blocking, no logging; they
 allocate only the frame records. On a bus with ``recv_records`` and
 ``send_records`` (``localcan``) no ``can.Message`` is built at all.
@@ -80,7 +81,7 @@ class OdriveAxes:
         self.node_ids = tuple(cfg.node_ids)
         self.axes = {n: AxisFeedback(n) for n in self.node_ids}
         self.axis_list = tuple(self.axes[n] for n in self.node_ids)  # in wheel order 1, 2, 3
-        self.tap = tap or (lambda direction, records: None)
+        self.tap = tap or (lambda direction, records, stamp: None)
         self.clock = clock
         self.rx = self.tx = self.invalid = self.foreign = self.inconsistent = 0
         self.send_errors = 0
@@ -104,7 +105,7 @@ class OdriveAxes:
 
     def handle_record(self, record: tuple, now: float) -> None:
         """One received frame record (``now``: receive time [s]). Bad input is counted, never raised."""
-        self.tap(RX, [record])
+        self.tap(RX, [record], None)
         self._handle(record, now)
 
     def _handle(self, record: tuple, now: float) -> None:
@@ -168,7 +169,7 @@ class OdriveAxes:
             while (msg := recv(0.0)) is not None:
                 records.append(from_message(msg))
         if records:
-            self.tap(RX, records)
+            self.tap(RX, records, None)
             handle = self._handle
             for record in records:
                 handle(record, now)
@@ -208,7 +209,7 @@ class OdriveAxes:
             self.send_errors += 1
             raise BusError(f"CAN send failed: {exc}") from exc
         self.tx += len(records)
-        self.tap(TX, [(stamp, arbitration_id, flags, dlc, data) for arbitration_id, flags, dlc, data in records])
+        self.tap(TX, records, stamp)
 
     # -- lifecycle -------------------------------------------------------------------
 

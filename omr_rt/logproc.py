@@ -9,7 +9,8 @@ daemon is killed, since the kernel closes the socket then. It ignores SIGINT
 and SIGTERM: the daemon decides when logging ends.
 
 Records (tuples, pickled per batch):
-  ("f", direction, [(timestamp_s, arbitration_id, flags, dlc, data), ...])  CAN frames; direction 0 rx, 1 tx
+  ("f", 0, [(timestamp_s, arbitration_id, flags, dlc, data), ...], None)  CAN frames received
+  ("f", 1, [(arbitration_id, flags, dlc, data), ...], timestamp_s)  CAN frames sent together
   ("s", wall_ns, t, q, qdot, q_d, qdot_d, tau, tau_ct, tau_lv, f, a)  a control step
   ("t", wall_ns, tick, wake_latency_us, compute_us, missed)  loop timing
   ("e", wall_ns, t, level, event, detail)  a lifecycle event or fault
@@ -77,8 +78,10 @@ def write_records(writer: LogWriter, records) -> None:
     for rec in records:
         kind = rec[0]
         if kind == "f":
-            topic = "/can/tx" if rec[1] else "/can/rx"
-            for stamp, ident, flags, dlc, data in rec[2]:
+            _, direction, frames, common = rec
+            topic = "/can/tx" if direction else "/can/rx"
+            for frame in frames:
+                stamp, (ident, flags, dlc, data) = (frame[0], frame[1:]) if common is None else (common, frame)
                 add(topic, int(stamp * 1e9), frame_message(stamp, ident, data, bool(flags & FLAG_RTR),
                                                            bool(flags & FLAG_EXTENDED), bool(flags & FLAG_ERROR), dlc))
         elif kind == "s":

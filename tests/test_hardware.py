@@ -71,7 +71,7 @@ def test_read_and_write_move_whole_ticks_of_frames_with_records_or_messages(chan
     """localcan takes the record path (no can.Message), virtual the python-can one: the same taps."""
     board, host_bus = _bus_pair(channel, interface)
     taps = []
-    hw = OdriveAxes(host_bus, CanConfig(), tap=lambda direction, records: taps.append((direction, records)))
+    hw = OdriveAxes(host_bus, CanConfig(), tap=lambda direction, records, stamp: taps.append((direction, records)))
     assert (hw._recv_records is not None) == (interface == "localcan")
     try:
         for node in (0, 1, 2):
@@ -83,7 +83,7 @@ def test_read_and_write_move_whole_ticks_of_frames_with_records_or_messages(chan
         assert [round(a.wheel_angle_rad, 6) for a in hw.axis_list] == [round(0.25 * n * 2 * math.pi, 6)
                                                                         for n in (0, 1, 2)]
         hw.write((0.5, -1.0, 2.0))
-        assert taps[-1][0] == 1 and [r[1] for r in taps[-1][1]] == [0x00E, 0x02E, 0x04E]
+        assert taps[-1][0] == 1 and [r[0] for r in taps[-1][1]] == [0x00E, 0x02E, 0x04E]
         got = [board.recv(1.0) for _ in range(3)]
         assert [cs.decode(m.arbitration_id, bytes(m.data))[1].torque_nm for m in got] == [0.5, -1.0, 2.0]
         assert hw.rx == 3 and hw.tx == 3

@@ -89,7 +89,8 @@ def test_full_disk(tmp_path, channel, policy):
     states = [m["t"] for _, _, m in reader.messages(topics=["/omr/state"])]
     assert states and states[-1] <= summary["log_failed_at_s"] + 0.1  # the file ends where logging stopped
     if policy == "continue":
-        assert summary["exit_reason"] == "stopped: reference finished" and summary["ticks"] > 3900
+        assert summary["exit_reason"] == "stopped: reference finished"
+        assert summary["ticks"] > 3900, (summary["ticks"], summary["skipped_ticks"])
     else:
         assert summary["exit_reason"] == "stopped: logging failed"
         assert summary["ticks"] < 0.001 * (summary["log_failed_at_s"] * 1e3 + 200) * 1e3
@@ -108,8 +109,9 @@ def test_the_logger_runs_as_an_idle_job_off_the_loops_cpu(tmp_path):
     loop = [cpus - 1] if cpus > 1 else []
     client = LogClient(tmp_path, tmp_path / "idle.mcap", "<test>", "", loop_cpus=loop)
     try:
-        deadline = time.monotonic() + 10
-        while os.sched_getscheduler(client.pid) != os.SCHED_IDLE and time.monotonic() < deadline:
+        deadline = time.monotonic() + 10  # the child sets both just after the fork
+        while (os.sched_getscheduler(client.pid), os.sched_getaffinity(client.pid)) != \
+                (os.SCHED_IDLE, background_cpus(loop)) and time.monotonic() < deadline:
             time.sleep(0.01)
         assert os.sched_getscheduler(client.pid) == os.SCHED_IDLE
         assert os.sched_getaffinity(client.pid) == background_cpus(loop)
