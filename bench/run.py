@@ -276,6 +276,13 @@ sched_fifo_priority = 80
 cpu_affinity = [1]
 lock_memory = true
 spin_s = 0.0003
+# a measurement, not a safety test: this shared VM stalls 50-100 ms now and then, which would
+# (rightly) FAULT the run at the default limits; the stalls show as misses and lateness max
+max_encoder_age_s = 0.5
+heartbeat_timeout_s = 1.0
+
+[firmware_sim]
+watchdog_timeout_s = 0.5
 
 [logging]
 enabled = {"true" if logging else "false"}
