@@ -18,8 +18,9 @@ to the torques on the bus; the bookkeeping follows); an overrun skips the
 missed ticks and counts them. In the spin before a deadline the loop handles
 frames as they arrive, as a board's receive interrupt would, so the read at
 the deadline finds little left; the next tick's reference (a function of
-time alone) is sampled after the write. Lockstep: each tick waits for a fresh estimate from every axis
-instead of a deadline (paired with ``firmware-sim --lockstep``).
+time alone) is sampled after the write. Lockstep: each tick waits for a
+fresh estimate from every axis instead of a deadline (paired with
+``firmware-sim --lockstep``).
 """
 
 from __future__ import annotations
@@ -180,8 +181,9 @@ class Daemon:
         new, stale = 0, False
         for axis in self.hw.axis_list:
             if ages and now - axis.encoder_time > max_age:
-                raise ControlFault(f"encoder data of node {axis.node_id} is {(now - axis.encoder_time) * 1e3:.1f} ms "
-                                   f"old (limit {max_age * 1e3:.1f} ms)")
+                age_ms = (now - axis.encoder_time) * 1e3
+                raise ControlFault(f"encoder data of node {axis.node_id} is {age_ms:.1f} ms old "
+                                   f"(limit {max_age * 1e3:.1f} ms)")
             if axis.axis_error:
                 raise ControlFault(f"node {axis.node_id} reports axis error 0x{axis.axis_error:08X}")
             if axis.axis_state != _CLOSED_LOOP:

@@ -10,9 +10,9 @@ zero torque and IDLE at the end.
 Every frame seen or sent is handed to ``tap(direction, records, stamp)`` (the
 logger), one call per read or write: received frames (direction 0) as records
 of :mod:`omr_rt.frames` with ``stamp`` None; sent ones (direction 1) as
-``(arbitration_id, flags, dlc, data)`` with their common send ``stamp`` [s]. ``read``
-and ``write`` run inside the real-time loop: no blocking, no logging; they
-allocate only the frame records. On a bus with ``recv_records`` and
+``(arbitration_id, flags, dlc, data)`` with their common send ``stamp`` [s].
+``read`` and ``write`` run inside the real-time loop: no blocking, no
+logging; they allocate only the frame records. On a bus with ``recv_records`` and
 ``send_records`` (``localcan``) no ``can.Message`` is built at all.
 """
 
