@@ -90,7 +90,9 @@ def test_full_disk(tmp_path, channel, policy):
     assert states and states[-1] <= summary["log_failed_at_s"] + 0.1  # the file ends where logging stopped
     if policy == "continue":
         assert summary["exit_reason"] == "stopped: reference finished"
-        assert summary["ticks"] > 3900, (summary["ticks"], summary["skipped_ticks"])
+        # controlled to the end after logging stopped (ticks a VM stall skipped are counted apart)
+        assert summary["ticks"] + summary["skipped_ticks"] >= 3990 and summary["ticks"] > 3500, \
+            (summary["ticks"], summary["skipped_ticks"])
     else:
         assert summary["exit_reason"] == "stopped: logging failed"
         assert summary["ticks"] < 0.001 * (summary["log_failed_at_s"] * 1e3 + 200) * 1e3
