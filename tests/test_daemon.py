@@ -57,14 +57,19 @@ def test_realtime_ten_seconds_tracks_without_fault(tmp_path, channel):
     assert code == 0, err
     assert summary["state"] == "FINISHED"
     assert summary["ticks"] + summary["skipped_ticks"] >= 9990
-    # it converges (BV takes 2.86 s offline) and stays on the reference; a stall of this shared VM
-    # (tens of ms with a stale torque) may push the error past 0.01 for a moment, so the test asks
-    # for 99 % of the steps after 3.5 s within tolerance rather than for every one of them
+    # it converges (BV takes 2.86 s offline) and stays on the reference. A stall of this shared VM
+    # (tens of ms with a stale torque; four of 34-51 ms within 0.15 s were seen) pushes the error
+    # past 0.01 for a while, so the second of the stall is left out of the tolerance check, and the
+    # whole run after 3.5 s is held to a looser bound
     assert summary["time_to_converge_s"] is not None
-    errors = [max(abs(a - b) for a, b in zip(m["q"], m["q_d"]))
-              for _, _, m in McapLog(tmp_path / "rt.mcap").messages(topics=["/omr/state"]) if m["t"] >= 3.5]
-    assert len(errors) > 6000
-    assert sum(e < 0.01 for e in errors) >= 0.99 * len(errors), (summary["time_to_converge_s"], max(errors))
+    log = tmp_path / "rt.mcap"
+    stalls = [m["tick"] * 0.001 for _, _, m in McapLog(log).messages(topics=["/omr/timing"])
+              if m["wake_latency_us"] > 20e3]
+    errors = [(m["t"], max(abs(a - b) for a, b in zip(m["q"], m["q_d"])))
+              for _, _, m in McapLog(log).messages(topics=["/omr/state"]) if m["t"] >= 3.5]
+    assert len(errors) > 6000 and max(e for _, e in errors) < 0.05, (stalls, max(e for _, e in errors))
+    calm = [e for t, e in errors if not any(s <= t <= s + 1.0 for s in stalls)]
+    assert len(calm) > 3000 and sum(e < 0.01 for e in calm) >= 0.99 * len(calm), (stalls, max(calm))
     assert max(summary["final_position_error"]) < 0.01
     # real time on a shared 2-core machine: a stall of tens of ms during the initial
     # acceleration holds a stale torque, so the overshoot is looser than lockstep's 3 %
