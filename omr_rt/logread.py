@@ -63,6 +63,8 @@ class McapLog:
 
     def messages(self, topics=None, decode: bool = True):
         """Yield (topic, log_time_ns, message) in file order; message is a dict (or bytes)."""
+        if self._stream.closed:  # else the closed file would read as an empty log
+            raise LogError(f"{self.path}: read once already; open it again with McapLog() for another pass")
         wanted = set(topics) if topics else None
         loads = orjson.loads if decode else bytes
         try:

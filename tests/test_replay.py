@@ -194,3 +194,13 @@ def test_can_player_plays_an_mcap_file(tmp_path, channel):
         while (msg := sniffer.recv(0.5)) is not None:
             got.append((msg.arbitration_id, bytes(msg.data)))
     assert got == [(0x100 + k, bytes([k])) for k in range(20)]
+
+
+def test_a_second_pass_over_one_mcaplog_is_refused_not_empty(lockstep_log):
+    from omr_rt.errors import LogError
+    from omr_rt.logread import McapLog
+
+    log = McapLog(lockstep_log[0])
+    assert sum(1 for _ in log.messages(topics=["/omr/timing"])) == 3000
+    with pytest.raises(LogError, match="read once already"):
+        next(log.messages())
