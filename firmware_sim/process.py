@@ -21,6 +21,7 @@ import can
 
 from omr_rt import cansimple as cs
 from omr_rt.config import Config
+from omr_rt.frames import to_message
 from omr_rt.model import RobotModel
 from omr_rt.rt import set_timer_slack, sleep_until
 
@@ -46,32 +47,32 @@ class Simulator:
                            config.simulation.initial_pose, config.simulation.initial_velocity)
         self.send_errors = 0
         self.stopping = False
-        self.outbox: list = []  # (frame id, data) to send at the end of the step
+        self.outbox: list = []  # frame records (id, flags, dlc, data) to send at the end of the step
         self._send_records = getattr(bus, "send_records", None)
 
     # -- frames ------------------------------------------------------------------
 
     def send_raw(self, frame_id: int, data: bytes) -> None:
         """Queue one frame; :meth:`flush` puts a step's frames on the bus together."""
-        self.outbox.append((frame_id, data))
+        self.outbox.append((frame_id, 0, len(data), data))
 
     def flush(self) -> None:
-        """Send the queued frames in order: one hold of the bus lock where the bus has
+        """Send the queued frame records in order: one hold of the bus lock where the bus has
         ``send_records`` (localcan), else one ``send`` each."""
-        frames, self.outbox = self.outbox, []
-        if not frames:
+        records, self.outbox = self.outbox, []
+        if not records:
             return
         counters = self.boards.counters
         if self._send_records is not None:
             try:
-                self._send_records([(frame_id, 0, len(data), data) for frame_id, data in frames])
-                counters.frames_out += len(frames)
+                self._send_records(records)
+                counters.frames_out += len(records)
             except can.CanError:
-                self.send_errors += len(frames)
+                self.send_errors += len(records)
             return
-        for frame_id, data in frames:
+        for record in records:
             try:
-                self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+                self.bus.send(to_message((0.0, *record), is_rx=False))
                 counters.frames_out += 1
             except can.CanError:
                 self.send_errors += 1

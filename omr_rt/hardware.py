@@ -100,15 +100,13 @@ class OdriveAxes:
         self._send(*cs.encode(node_id, message))
 
     def handle(self, msg: can.Message, now: float) -> None:
-        """One received python-can message; see :meth:`handle_record`."""
-        self.handle_record(from_message(msg), now)
-
-    def handle_record(self, record: tuple, now: float) -> None:
-        """One received frame record (``now``: receive time [s]). Bad input is counted, never raised."""
+        """One received python-can message (``now``: receive time [s]). Bad input is counted, never raised."""
+        record = from_message(msg)
         self.tap(RX, [record], None)
         self._handle(record, now)
 
     def _handle(self, record: tuple, now: float) -> None:
+        """One received frame record; :meth:`read` taps a tick's records at once."""
         self.rx += 1
         _, arbitration_id, flags, _, data = record
         if flags & _FOREIGN:

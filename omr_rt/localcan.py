@@ -74,7 +74,6 @@ _U64 = struct.Struct("<Q")
 # seq, send time [s], arbitration id, sender token, flags, dlc, data, (2 pad bytes), crc32 of the first 34 bytes
 SLOT = struct.Struct("<QdIIBB8s2xI")
 BODY = struct.Struct("<QdIIBB8s")
-_CRC_AT = SLOT.size - 4
 _WAIT_S = 0.05
 _MAX_BATCH = 256
 _LOCK_NOW = fcntl.LOCK_EX | fcntl.LOCK_NB
@@ -105,7 +104,7 @@ def bus_directory(channel: str) -> Path:
     return folder
 
 
-def _map_ring(folder: Path, lock_fd: int) -> mmap.mmap:
+def _map_ring(folder: Path) -> mmap.mmap:
     """Map the bus's ring, creating it if this is the first member; called with the bus lock held."""
     path = folder / ".ring"
     size = _SLOTS_AT + SLOTS * SLOT_SIZE
@@ -167,7 +166,7 @@ class LocalCanBus(BusABC):
         try:
             fcntl.flock(self._lock_fd, fcntl.LOCK_EX)
             try:
-                self._ring = _map_ring(self._dir, self._lock_fd)
+                self._ring = _map_ring(self._dir)
                 slot = _free_member_slot(self._dir)
                 self._flag = HEADER_SIZE + slot  # our "waiting" byte
                 self._ring[self._flag] = 0
@@ -220,7 +219,7 @@ class LocalCanBus(BusABC):
         """Send frames back to back, in order, under one hold of the bus lock."""
         records = []
         for msg in messages:
-            if msg.is_fd or len(msg.data) > 8:
+            if msg.is_fd:  # the lengths are checked with the records
                 raise can.CanOperationError("localcan carries classical CAN frames (at most 8 data bytes)")
             records.append((msg.arbitration_id, flags_of(msg), msg.dlc,
                             b"" if msg.is_remote_frame else bytes(msg.data)))
