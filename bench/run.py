@@ -15,11 +15,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import numpy as np  # noqa: E402
 
-from omr_rt import config as config_mod, reference  # noqa: E402
-from omr_rt.controllers import make_controller  # noqa: E402
-from omr_rt.model import RobotModel  # noqa: E402
-from omr_rt.simulator import setup_from, simulate  # noqa: E402
-from omr_rt.trajectories import make_trajectory  # noqa: E402
+from omr_rt import config as config_mod
+from omr_rt.control import numpy_oracle as reference  # noqa: E402
+from omr_rt.control.controllers import make_controller  # noqa: E402
+from omr_rt.control.model import RobotModel  # noqa: E402
+from omr_rt.analysis.simulator import setup_from, simulate  # noqa: E402
+from omr_rt.control.trajectories import make_trajectory  # noqa: E402
 
 SECTIONS: dict = {}
 
@@ -224,7 +225,7 @@ def firmware_sim_cpu():
 
     import can
 
-    from omr_rt import cansimple as cs
+    from omr_rt.canbus import cansimple as cs
 
     _private_localcan()
     seconds = 5.0
@@ -337,7 +338,7 @@ def daemon():
 _PEAK_KIB = "int(next(l for l in open('/proc/self/status') if l.startswith('VmHWM')).split()[1])"
 _READ_OURS = """
 import sys, time
-from omr_rt.replay import report
+from omr_rt.analysis.replay import report
 start = time.perf_counter()
 summary = report(sys.argv[1])
 elapsed = time.perf_counter() - start

@@ -18,8 +18,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from mcap.writer import CompressionType, Writer  # noqa: E402
 
-from omr_rt.logread import RUN_METADATA, run_metadata  # noqa: E402
-from omr_rt.mcaplog import CHANNELS  # noqa: E402
+from omr_rt.logs.layout import RUN_METADATA, run_metadata  # noqa: E402
+from omr_rt.logs.layout import CHANNELS  # noqa: E402
 
 
 def main(path: str, seconds: float) -> int:

@@ -8,7 +8,7 @@ import signal
 import sys
 
 from omr_rt import config as config_mod
-from omr_rt.bus import open_bus
+from omr_rt.canbus.bus import open_bus
 from omr_rt.errors import ConfigError, OmrError
 
 from .faults import parse_fault
@@ -33,6 +33,8 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         config = config_mod.load(args.config)
+        for warning in config.warnings:
+            print(f"firmware-sim: warning: {warning}", file=sys.stderr)
         interface = args.interface or config.can.interface
         channel = args.channel or config.can.channel
         faults = [parse_fault(spec) for spec in [*config.firmware_sim.faults, *args.fault]]
@@ -52,10 +54,7 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
     try:
-        if args.lockstep:
-            sim.run_lockstep(args.duration)
-        else:
-            sim.run_realtime(args.duration)
+        sim.run(lockstep=args.lockstep, duration_s=args.duration)
     finally:
         bus.shutdown()
     summary = {"mode": "lockstep" if args.lockstep else "realtime", "bus": f"{interface}:{channel}",

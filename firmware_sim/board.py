@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from omr_rt import cansimple as cs
+from omr_rt.canbus import cansimple as cs
 from omr_rt.errors import ProtocolError
 
 

@@ -11,9 +11,10 @@ from __future__ import annotations
 import math
 import random
 
-from omr_rt.cansimple import WheelUnits
+from omr_rt.canbus.cansimple import WheelUnits
 from omr_rt.config import FirmwareSimConfig
-from omr_rt.model import RobotModel
+from omr_rt.control.integration import euler_step
+from omr_rt.control.model import RobotModel
 
 
 class Plant:
@@ -37,10 +38,7 @@ class Plant:
         for _ in range(steps):
             speeds = self.wheel_speeds()
             tau = tuple(units.wheel_torque(t) - b * w for t, w in zip(motor_torques, speeds))
-            acc = self.model.forward_dynamics(self.q, self.qdot, tau)
-            q, v = self.q, self.qdot
-            self.q = (q[0] + dt * v[0], q[1] + dt * v[1], q[2] + dt * v[2])
-            self.qdot = (v[0] + dt * acc[0], v[1] + dt * acc[1], v[2] + dt * acc[2])
+            self.q, self.qdot = euler_step(self.model, self.q, self.qdot, tau, dt)
             for i in range(3):
                 self.wheel_angles[i] += dt * speeds[i]
         self.time_s += duration_s

@@ -1,15 +1,19 @@
 """The motor-board simulator's loop: bus I/O around :mod:`board` and :mod:`plant`.
 
-Real time: a 1 ms firmware tick on the monotonic clock. Each tick drains the
-received frames, runs the watchdogs, advances the plant by the wall time that
-passed, and sends the cyclic messages that are due (encoder estimates and
-heartbeats at their configured periods, once per tick at most, never a burst).
+One loop on one of two clocks of :mod:`omr_rt.realtime.clocks`, as the daemon's:
 
-Lockstep: simulated time advances by ``lockstep_step_s`` each time every node
-has received a Set_Input_Torque since the last step; then each node sends its
-encoder estimate. Heartbeats follow simulated time, and a node whose state
-changes sends one at once (the host waits for them while simulated time
-stands still). No wall clock enters, so two runs give the same bytes.
+- real time: a 1 ms firmware tick on the monotonic clock (an overrun skips
+  ticks, the plant is advanced by the time that passed);
+- lockstep: a tick is a step of ``lockstep_step_s`` of simulated time, taken
+  once every node has received a Set_Input_Torque since the last one. No wall
+  clock enters, so two runs give the same bytes. A node whose state changes
+  sends a heartbeat at once (the host waits for it while simulated time
+  stands still).
+
+Each tick advances the plant to the tick's time, fires the faults and the
+watchdogs that are due, and sends the cyclic messages that are due (encoder
+estimates at the [boards] period, once per step in lockstep; heartbeats at
+theirs), all in one batch.
 """
 
 from __future__ import annotations
@@ -19,11 +23,12 @@ import time
 
 import can
 
-from omr_rt import cansimple as cs
+from omr_rt.canbus import cansimple as cs
+from omr_rt.canbus.frames import to_message
 from omr_rt.config import Config
-from omr_rt.frames import to_message
-from omr_rt.model import RobotModel
-from omr_rt.rt import set_timer_slack, sleep_until
+from omr_rt.control.model import RobotModel
+from omr_rt.realtime.clocks import LockstepClock, RealtimeClock
+from omr_rt.realtime.setup import set_timer_slack
 
 from .board import Axis, Boards
 from .faults import FaultInjector
@@ -129,73 +134,78 @@ class Simulator:
         for node in self.node_ids:
             self.send(node, "encoder")
 
-    # -- loops -------------------------------------------------------------------
+    # -- the loop -----------------------------------------------------------------
 
-    def run_realtime(self, duration_s: float | None = None) -> None:
+    def _drain(self, now: float) -> None:
+        while (msg := self.bus.recv(0.0)) is not None:
+            self.receive(msg, now)  # a stalled node still listens; it only stops sending
+
+    def _pump(self, timeout_s: float) -> None:
+        """Lockstep, waiting for the host's torques: one frame, and a heartbeat at once from a
+        node whose state it changed."""
+        self.flush()
+        msg = self.bus.recv(timeout_s)
+        if msg is None:
+            return
+        self.receive(msg, self.now)
+        boards = self.boards
+        if boards.state_changed:
+            changed = sorted(boards.state_changed)
+            boards.state_changed.clear()
+            self.send_heartbeats(changed)
+
+    def _every(self, period_s: float, step_s: float) -> int:
+        """A cyclic message's period in ticks; 0: not sent."""
+        return max(1, round(period_s / step_s)) if period_s else 0
+
+    def run(self, lockstep: bool = False, duration_s: float | None = None) -> None:
+        """Until ``stopping`` is set, or ``duration_s`` of simulated time."""
+        boards = self.boards
+        stop = lambda: self.stopping  # noqa: E731
+        if lockstep:
+            step = self.config.firmware_sim.lockstep_step_s
+            clock = LockstepClock(step, ready=lambda: len(boards.torque_seen) == len(self.node_ids),
+                                  pump=self._pump, stop=stop)
+            encoder_every = 1
+        else:
+            step = FIRMWARE_TICK_S
+            clock = RealtimeClock(step, stop=stop)
+            encoder_every = self._every(self.config.boards.encoder_period_s, step)
+        heartbeat_every = self._every(self.config.boards.heartbeat_period_s, step)
         set_timer_slack(1000)
-        sim = self.config.firmware_sim
-        enc_ticks = max(1, round(sim.encoder_period_s / FIRMWARE_TICK_S)) if sim.encoder_period_s else 0
-        hb_ticks = max(1, round(sim.heartbeat_period_s / FIRMWARE_TICK_S)) if sim.heartbeat_period_s else 0
-        start = time.monotonic()
-        tick = 0
         self.send_heartbeats(self.node_ids)
-        while not self.stopping:
-            now = time.monotonic() - start
-            self.now = now
-            if duration_s is not None and now >= duration_s:
+        clock.start()
+        tick = simulated = 0  # the tick waited for; the ticks the plant has been advanced by
+        while duration_s is None or clock.time_of(tick) < duration_s:
+            if not clock.wait(tick):
                 break
-            while True:
-                msg = self.bus.recv(0.0)
-                if msg is None:
-                    break
-                self.receive(msg, now)  # a stalled node still listens; it only stops sending
-            self.boards.run_watchdogs(now)
-            self.apply_faults(now, FIRMWARE_TICK_S)
-            due = int(now / FIRMWARE_TICK_S)  # firmware ticks that wall time has reached
-            if due > tick:
-                self.plant.advance(self.boards.motor_torques(), (due - tick) * FIRMWARE_TICK_S)
-                crossed = range(tick + 1, due + 1)
-                if enc_ticks and any(k % enc_ticks == 0 for k in crossed):
-                    self.send_encoders()
-                if hb_ticks and any(k % hb_ticks == 0 for k in crossed):
-                    self.send_heartbeats(self.node_ids)
-                tick = due
-            self.flush()
-            sleep_until(start + (tick + 1) * FIRMWARE_TICK_S)
+            if lockstep:  # this tick is the step its torques asked for
+                boards.torque_seen.clear()
+                target = tick + 1
+            else:
+                self._drain(clock.time_of(tick))
+                target = tick
+            self._advance(simulated, target, step, encoder_every, heartbeat_every, report_at_once=lockstep)
+            simulated = target
+            tick, _ = clock.advance(tick, time.monotonic())
         self.flush()
 
-    def run_lockstep(self, duration_s: float | None = None) -> None:
-        sim = self.config.firmware_sim
-        step = sim.lockstep_step_s
-        hb_steps = max(1, round(sim.heartbeat_period_s / step)) if sim.heartbeat_period_s else 0
-        steps = 0
-        boards = self.boards
-        self.send_heartbeats(self.node_ids)
-        while not self.stopping:
-            now = steps * step
-            self.now = now
-            if duration_s is not None and now >= duration_s:
-                break
-            self.flush()
-            msg = self.bus.recv(0.1)
-            if msg is None:
-                continue
-            self.receive(msg, now)
-            if boards.state_changed:
-                changed = sorted(boards.state_changed)
-                boards.state_changed.clear()
-                self.send_heartbeats(changed)
-            if len(boards.torque_seen) == len(self.node_ids):
-                boards.torque_seen.clear()
-                self.plant.advance(boards.motor_torques(), step)
-                steps += 1
-                self.now = steps * step
-                self.apply_faults(self.now, step)
-                fired = boards.run_watchdogs(steps * step)
-                boards.state_changed.difference_update(fired)
-                self.send_encoders()
-                if fired or (hb_steps and steps % hb_steps == 0):
-                    self.send_heartbeats(self.node_ids)
+    def _advance(self, start: int, end: int, step: float, encoder_every: int, heartbeat_every: int,
+                 report_at_once: bool) -> None:
+        """The plant from tick ``start`` to ``end``, then what is due at ``end``, sent in one batch."""
+        elapsed = end - start
+        if elapsed > 0:
+            self.plant.advance(self.boards.motor_torques(), elapsed * step)
+        self.now = now = end * step
+        self.apply_faults(now, max(elapsed, 1) * step)
+        fired = self.boards.run_watchdogs(now)
+        if report_at_once:
+            self.boards.state_changed.difference_update(fired)
+        crossed = range(start + 1, end + 1)
+        if encoder_every and any(k % encoder_every == 0 for k in crossed):
+            self.send_encoders()
+        if (report_at_once and fired) or (heartbeat_every and any(k % heartbeat_every == 0 for k in crossed)):
+            self.send_heartbeats(self.node_ids)
         self.flush()
 
     def summary(self) -> dict:

@@ -7,8 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from omr_rt import cansimple as cs
-from omr_rt.logread import McapLog
+from omr_rt.canbus import cansimple as cs
+from omr_rt.logs.reader import McapLog
 
 ROOT = Path(__file__).resolve().parent.parent
 BASE = (ROOT / "config" / "omr.toml").read_text()

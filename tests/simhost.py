@@ -12,7 +12,7 @@ from pathlib import Path
 
 import can
 
-from omr_rt import cansimple as cs
+from omr_rt.canbus import cansimple as cs
 from omr_rt import config as config_mod
 from firmware_sim.process import Simulator
 
@@ -46,8 +46,7 @@ class ThreadSim:
         config = config_mod.load(config_path)
         self.bus = can.Bus(interface="virtual", channel=channel)
         self.sim = Simulator(config, self.bus)
-        target = self.sim.run_lockstep if lockstep else self.sim.run_realtime
-        self.thread = threading.Thread(target=target, daemon=True)
+        self.thread = threading.Thread(target=self.sim.run, kwargs={"lockstep": lockstep}, daemon=True)
         self.thread.start()
 
     def stop(self, sig=None) -> dict:

@@ -8,10 +8,11 @@ import can
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from omr_rt import cansimple as cs
+from omr_rt.canbus import cansimple as cs
 from omr_rt import config as config_mod
+from omr_rt.config.schema import SECTIONS
 from omr_rt.errors import ConfigError
-from omr_rt.hardware import OdriveAxes
+from omr_rt.daemon.hardware import OdriveAxes
 
 from daemonrig import finish, start_daemon, write_config
 
@@ -62,17 +63,15 @@ def test_encoder_values_of_any_kind(node, pos, vel):
 def _fields():
     """(section, key, a value of the wrong type) for every field of every section."""
     out = []
-    for section in dataclasses.fields(config_mod.Config):
-        if section.name in ("source", "text"):
-            continue
-        cls = typing.get_type_hints(config_mod.Config)[section.name]
+    for section in SECTIONS:
+        cls = typing.get_type_hints(config_mod.Config)[section]
         for f in dataclasses.fields(cls):
             hint = typing.get_type_hints(cls)[f.name]
             if dataclasses.is_dataclass(hint):
                 continue  # a sub-table: its own fields come from the trajectory tables below
             key = "lambda" if f.name == "lambda_" else f.name
             wrong = {str: 3, bool: "yes", int: "many", float: "fast"}.get(hint, "wrong")
-            out.append((section.name, key, wrong))
+            out.append((section, key, wrong))
     return out
 
 

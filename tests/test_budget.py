@@ -4,7 +4,7 @@ import sys
 import pytest
 
 from omr_rt import config as config_mod
-from omr_rt.budget import bus_budget, frame_bits
+from omr_rt.canbus.budget import frame_bits
 from omr_rt.errors import ConfigError
 
 
@@ -13,7 +13,7 @@ def test_worst_case_frame_bits_match_the_measured_notes():
 
 
 def test_default_budget_is_under_70_percent():
-    budget = bus_budget(config_mod.from_dict({}))
+    budget = config_mod.budget_of(config_mod.from_dict({}))
     # 3 x 135 (encoders) + 3 x 95 (torques) per ms, plus heartbeats at 10 Hz
     assert budget.bits_per_tick == pytest.approx(690 + 3 * 135 / 100)
     assert budget.load == pytest.approx(0.694, abs=1e-3)

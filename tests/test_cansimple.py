@@ -8,8 +8,8 @@ import cantools
 import pytest
 from hypothesis import given, strategies as st
 
-from omr_rt import cansimple as cs
-from omr_rt.dbc import generate
+from omr_rt.canbus import cansimple as cs
+from omr_rt.canbus.dbc import generate
 from omr_rt.errors import ProtocolError
 
 DBC_PATH = Path(__file__).resolve().parent.parent / "config" / "odrive-cansimple.dbc"

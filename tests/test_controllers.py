@@ -1,11 +1,11 @@
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from omr_rt import reference
+from omr_rt.control import numpy_oracle as reference
 from omr_rt.config import ControllerConfig, RobotConfig
-from omr_rt.controllers import BoundedVelocity, ComputedTorque, make_controller
-from omr_rt.model import RobotModel
-from omr_rt.trajectories import Reference
+from omr_rt.control.controllers import BoundedVelocity, ComputedTorque, make_controller
+from omr_rt.control.model import RobotModel
+from omr_rt.control.trajectories import Reference
 
 ROBOT = RobotConfig()
 MODEL = RobotModel.from_config(ROBOT)

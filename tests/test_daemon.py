@@ -8,11 +8,11 @@ import time
 import can
 import pytest
 
-from omr_rt import cansimple as cs
+from omr_rt.canbus import cansimple as cs
 from omr_rt import config as config_mod
-from omr_rt.logread import McapLog
-from omr_rt.metrics import summarize
-from omr_rt.simulator import setup_from, simulate
+from omr_rt.logs.reader import McapLog
+from omr_rt.metrics.summary import summarize
+from omr_rt.analysis.simulator import setup_from, simulate
 
 from daemonrig import events, finish, frames, start_daemon, write_config
 from simhost import ProcessSim

@@ -7,8 +7,8 @@ import struct
 
 import pytest
 
-from omr_rt import cansimple as cs
-from omr_rt.logread import McapLog
+from omr_rt.canbus import cansimple as cs
+from omr_rt.logs.reader import McapLog
 
 from daemonrig import events, finish, frames, start_daemon, write_config
 from simhost import ProcessSim

@@ -6,9 +6,9 @@ import time
 import can
 import pytest
 
-from omr_rt import cansimple as cs
+from omr_rt.canbus import cansimple as cs
 from omr_rt.config import RobotConfig
-from omr_rt.model import RobotModel
+from omr_rt.control.model import RobotModel
 from firmware_sim.board import Boards
 
 from simhost import (arm, heartbeat_of, open_host, request, send, start_sim, wait_for)

@@ -6,9 +6,9 @@ import time
 import can
 import pytest
 
-from omr_rt import cansimple as cs
+from omr_rt.canbus import cansimple as cs
 from omr_rt.config import CanConfig
-from omr_rt.hardware import OdriveAxes
+from omr_rt.daemon.hardware import OdriveAxes
 
 
 class NoBus:
@@ -72,7 +72,7 @@ def test_read_and_write_move_whole_ticks_of_frames_with_records_or_messages(chan
     board, host_bus = _bus_pair(channel, interface)
     taps = []
     hw = OdriveAxes(host_bus, CanConfig(), tap=lambda direction, records, stamp: taps.append((direction, records)))
-    assert (hw._recv_records is not None) == (interface == "localcan")
+    assert hw.uses_records == (interface == "localcan")
     try:
         for node in (0, 1, 2):
             frame_id, data = cs.encode(node, cs.EncoderEstimates(0.25 * node, 0.5))
@@ -80,7 +80,7 @@ def test_read_and_write_move_whole_ticks_of_frames_with_records_or_messages(chan
         time.sleep(0.05)
         hw.read()
         assert [(d, len(r)) for d, r in taps] == [(0, 3)]
-        assert [round(a.wheel_angle_rad, 6) for a in hw.axis_list] == [round(0.25 * n * 2 * math.pi, 6)
+        assert [round(a.wheel_angle_rad, 6) for a in hw.feedback] == [round(0.25 * n * 2 * math.pi, 6)
                                                                         for n in (0, 1, 2)]
         hw.write((0.5, -1.0, 2.0))
         assert taps[-1][0] == 1 and [r[0] for r in taps[-1][1]] == [0x00E, 0x02E, 0x04E]

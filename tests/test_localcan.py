@@ -16,9 +16,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from omr_rt import localcan
-from omr_rt.frames import FLAG_EXTENDED, accepts
-from omr_rt.localcan import SLOTS, bus_directory
+from omr_rt.canbus.localcan import bus as localcan
+from omr_rt.canbus.frames import FLAG_EXTENDED, accepts
+from omr_rt.canbus.localcan.bus import SLOTS, bus_directory
 
 MEMBER = str(Path(__file__).with_name("localcan_member.py"))
 

@@ -3,9 +3,9 @@ import math
 import numpy as np
 from hypothesis import given, strategies as st
 
-from omr_rt import reference
+from omr_rt.control import numpy_oracle as reference
 from omr_rt.config import RobotConfig
-from omr_rt.model import RobotModel
+from omr_rt.control.model import RobotModel
 
 ROBOT = RobotConfig()
 MODEL = RobotModel.from_config(ROBOT)

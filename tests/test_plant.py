@@ -3,9 +3,9 @@
 import math
 import statistics
 
-from omr_rt.cansimple import WheelUnits
+from omr_rt.canbus.cansimple import WheelUnits
 from omr_rt.config import FirmwareSimConfig, RobotConfig
-from omr_rt.model import RobotModel
+from omr_rt.control.model import RobotModel
 from firmware_sim.plant import Plant
 
 MODEL = RobotModel.from_config(RobotConfig())

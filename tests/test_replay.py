@@ -10,7 +10,8 @@ import can
 import pytest
 
 from omr_rt import config as config_mod
-from omr_rt.replay import report, rerun
+from omr_rt.analysis.replay import report
+from omr_rt.analysis.rerun import rerun
 
 from daemonrig import ROOT, finish, start_daemon, write_config
 from simhost import ProcessSim
@@ -198,7 +199,7 @@ def test_can_player_plays_an_mcap_file(tmp_path, channel):
 
 def test_a_second_pass_over_one_mcaplog_is_refused_not_empty(lockstep_log):
     from omr_rt.errors import LogError
-    from omr_rt.logread import McapLog
+    from omr_rt.logs.reader import McapLog
 
     log = McapLog(lockstep_log[0])
     assert sum(1 for _ in log.messages(topics=["/omr/timing"])) == 3000

@@ -12,7 +12,7 @@ import pytest
 from mcap.records import Message
 from mcap.stream_reader import StreamReader
 
-from omr_rt.logread import McapLog
+from omr_rt.logs.reader import McapLog
 
 from daemonrig import ROOT, finish, start_daemon, write_config
 from simhost import ProcessSim
@@ -101,7 +101,7 @@ def test_full_disk(tmp_path, channel, policy):
 def test_the_logger_runs_as_an_idle_job_off_the_loops_cpu(tmp_path):
     """The loop's CPU stays the loop's: the logger's JSON and zstd would evict its caches while it
     sleeps, and at SCHED_IDLE the logger never preempts the simulator holding the bus lock."""
-    from omr_rt.logproc import LogClient, background_cpus
+    from omr_rt.logs.logger import LogClient, background_cpus
 
     cpus = os.cpu_count() or 1
     assert background_cpus([]) == set(range(cpus))

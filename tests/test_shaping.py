@@ -2,7 +2,7 @@ import math
 
 from hypothesis import assume, given, strategies as st
 
-from omr_rt.shaping import shaping
+from omr_rt.control.shaping import shaping
 
 # bounds as the config allows them: lower + delta <= 0 <= upper - delta
 lowers = st.floats(-5.0, -0.01)

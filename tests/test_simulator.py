@@ -8,8 +8,8 @@ import pytest
 from mcap.reader import make_reader
 
 from omr_rt import config as config_mod
-from omr_rt.metrics import summarize
-from omr_rt.simulator import setup_from, simulate
+from omr_rt.metrics.summary import summarize
+from omr_rt.analysis.simulator import setup_from, simulate
 
 
 @pytest.fixture(scope="module")
@@ -94,7 +94,7 @@ def test_cli_compare_prints_both(tmp_path):
 
 
 def test_summary_over_blocks_equals_summary_at_once():
-    from omr_rt.metrics import SummaryAccumulator
+    from omr_rt.metrics.summary import SummaryAccumulator
 
     cfg = config_mod.from_dict({}, "<paper>")
     rec = simulate(cfg, setup_from(cfg, controller="bv", duration=4.0))

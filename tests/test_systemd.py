@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from omr_rt import config as config_mod
-from omr_rt.sdnotify import Notifier
+from omr_rt.daemon.sdnotify import Notifier
 
 from daemonrig import ROOT, finish, start_daemon, write_config
 from simhost import ProcessSim

@@ -4,7 +4,7 @@ import pytest
 
 from omr_rt.config import ControllerConfig, TrajectoryConfig
 from omr_rt.errors import TrajectoryError
-from omr_rt.trajectories import NAMES, Hold, check_condition_14, make_trajectory
+from omr_rt.control.trajectories import NAMES, Hold, check_condition_14, make_trajectory
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from .. import config as config_mod
-from ..budget import WARN_LOAD, bus_budget
-from ..trajectories import check_condition_14, make_trajectory
+from ..canbus.budget import WARN_LOAD
+from ..control.trajectories import check_condition_14, make_trajectory
+from .common import load_config
 
 
 def add_subparser(subparsers) -> None:
@@ -18,14 +19,14 @@ def check(config) -> list[str]:
     t = config.trajectory
     check_condition_14(make_trajectory(t), config.controller, t.duration_s)
     lines = [f"condition (14) holds for {t.name} over {t.duration_s:g} s"]
-    budget = bus_budget(config)
+    budget = config_mod.budget_of(config)
     warn = "warning: " if budget.load > WARN_LOAD else ""
     lines.append(f"{warn}{budget.describe()}" + (f"; above {WARN_LOAD:.0%}" if warn else ""))
     return lines
 
 
 def run(args) -> int:
-    config = config_mod.load_file(args.file)
+    config = load_config(args, args.file)
     for line in check(config):
         print(line)
     print(f"{args.file}: ok")

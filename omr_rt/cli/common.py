@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 
 from .. import config as config_mod
+from ..config.schema import CONTROLLER_KINDS, TRAJECTORY_NAMES
 from ..errors import ConfigError
-from ..trajectories import NAMES
 
 
 def positive_float(text: str) -> float:
@@ -27,8 +28,8 @@ def add_config_argument(parser) -> None:
 def add_run_arguments(parser) -> None:
     """Options common to simulate and run."""
     add_config_argument(parser)
-    parser.add_argument("--controller", choices=("bv", "ct"), help="default: [controller] kind")
-    parser.add_argument("--trajectory", choices=NAMES, help="default: [trajectory] name")
+    parser.add_argument("--controller", choices=CONTROLLER_KINDS, help="default: [controller] kind")
+    parser.add_argument("--trajectory", choices=TRAJECTORY_NAMES, help="default: [trajectory] name")
     parser.add_argument("--duration", metavar="S", help="seconds (default: [trajectory] duration_s)")
     parser.add_argument("--json", action="store_true", help="print one JSON summary object")
 
@@ -37,8 +38,12 @@ def parse_duration(args):
     return None if args.duration is None else positive_float(args.duration)
 
 
-def load_config(args):
-    return config_mod.load(getattr(args, "config", None))
+def load_config(args, path=None):
+    """The config of ``--config`` (or ``path``), its moved-key warnings on stderr."""
+    config = config_mod.load(path or getattr(args, "config", None))
+    for warning in config.warnings:
+        print(f"omr-rt: warning: {warning}", file=sys.stderr)
+    return config
 
 
 def print_json(obj) -> None:

@@ -15,9 +15,9 @@ import sys
 import time
 from pathlib import Path
 
-from ..bus import default_bus
+from ..canbus.bus import default_bus
 from ..errors import OmrError
-from ..logread import read_record
+from ..logs.reader import read_record
 from .common import add_config_argument, load_config, parse_duration, print_json
 from .run import format_run
 
@@ -75,7 +75,7 @@ def run(args) -> int:
         raise OmrError(f"the simulator failed: {sim_err.strip().splitlines()[-1] if sim_err.strip() else sim.returncode}")
     simulator = json.loads(sim_out.strip().splitlines()[-1])
     if summary.get("ticks"):
-        from ..plotting import plot_runs
+        from ..analysis.plotting import plot_runs
 
         record, _ = read_record(log_path)
         record.label = f"{record.controller.upper()} over CAN"

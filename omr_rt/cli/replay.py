@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import sys
 
-from .. import config as config_mod
+from ..analysis.replay import report
+from ..analysis.rerun import rerun
+from ..analysis.tobus import count_frames, to_bus
 from ..errors import ConfigError
-from ..replay import count_frames, report, rerun, to_bus
-from .common import positive_float, print_json
+from .common import load_config, positive_float, print_json
 from .run import format_run
 
 
@@ -51,7 +52,7 @@ def run(args) -> int:
     if args.to_bus:
         return _to_bus(args)
     if args.rerun:
-        config = config_mod.load_file(args.config) if args.config else None
+        config = load_config(args, args.config) if args.config else None
         result = rerun(args.file, config)
         if args.json:
             print_json(result)
@@ -63,8 +64,8 @@ def run(args) -> int:
         return 0
     summary = report(args.file, args.bitrate)
     if args.plot:
-        from ..logread import read_record
-        from ..plotting import plot_runs
+        from ..analysis.plotting import plot_runs
+        from ..logs.reader import read_record
 
         records = [read_record(args.file)[0]]
         if args.compare:
@@ -86,7 +87,7 @@ def _to_bus(args) -> int:
     speed = positive_float(args.speed)
     from tqdm import tqdm
 
-    from ..bus import open_bus
+    from ..canbus.bus import open_bus
 
     total = count_frames(args.file, args.direction)
     bus = open_bus(args.interface, args.channel)

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from ..daemon import Daemon, RunOptions
-from ..metrics import format_table
+from ..daemon.service import Daemon, RunOptions
+from ..metrics.summary import format_table
 from .common import add_run_arguments, load_config, parse_duration, print_json
 
 

@@ -1,0 +1,54 @@
+"""``omr-rt replay --to-bus``: a log's frames onto a bus with their recorded spacing."""
+
+from __future__ import annotations
+
+import time
+
+import can
+
+from ..logs.canformat import frame_to_message
+from ..logs.layout import FRAME_TOPICS, RX_TOPIC, TX_TOPIC
+from ..logs.reader import McapLog
+
+DIRECTIONS = {"rx": (RX_TOPIC,), "tx": (TX_TOPIC,), "both": FRAME_TOPICS}
+
+
+def frames(path, direction: str = "both"):
+    """The recorded frames as python-can messages, in file order."""
+    for topic, _, frame in McapLog(path).messages(topics=DIRECTIONS[direction]):
+        yield frame_to_message(topic, frame)
+
+
+def count_frames(path, direction: str = "both") -> int | None:
+    """Frames in a finished file, from its summary (cheap); None for a file cut short."""
+    from mcap.reader import make_reader
+
+    try:
+        with open(path, "rb") as fh:
+            summary = make_reader(fh).get_summary()
+    except Exception:
+        return None
+    if summary is None or summary.statistics is None:
+        return None
+    topics = set(DIRECTIONS[direction])
+    ids = [cid for cid, ch in summary.channels.items() if ch.topic in topics]
+    return sum(summary.statistics.channel_message_counts.get(cid, 0) for cid in ids)
+
+
+def to_bus(path, bus: can.BusABC, direction: str = "both", speed: float = 1.0, progress=None) -> dict:
+    """Send the recorded frames with their recorded spacing (divided by ``speed``)."""
+    sent = 0
+    start_wall = first_stamp = None
+    for msg in frames(path, direction):
+        if first_stamp is None:
+            first_stamp, start_wall = msg.timestamp, time.monotonic()
+        delay = start_wall + (msg.timestamp - first_stamp) / speed - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        bus.send(can.Message(arbitration_id=msg.arbitration_id, is_extended_id=msg.is_extended_id,
+                             is_remote_frame=msg.is_remote_frame, is_error_frame=msg.is_error_frame,
+                             dlc=msg.dlc, data=msg.data))
+        sent += 1
+        if progress is not None:
+            progress(1)
+    return {"sent": sent, "speed": speed, "direction": direction}

@@ -1,0 +1,171 @@
+"""Rules across the fields of a configuration, one function per section.
+
+Each raises :class:`~omr_rt.errors.ConfigError` with one line naming the
+section and key of the first problem. :func:`validate` runs them all;
+:func:`bus_flows` says what the configuration puts on the CAN bus.
+"""
+
+from __future__ import annotations
+
+from ..canbus.budget import MAX_LOAD, Budget, Flow, bus_budget
+from ..errors import ConfigError
+from .schema import (AT_END, AXES, CONTROLLER_KINDS, INTEGRATOR_NAMES, ON_LOG_FAILURE, TORQUE_FRAME_BYTES,
+                     TRAJECTORY_NAMES, Config)
+
+
+def _one_of(where: str, value, choices) -> None:
+    if value not in choices:
+        raise ConfigError(f"{where} must be one of {', '.join(map(str, choices))}; got {value!r}")
+
+
+def _positive(where: str, obj, keys) -> None:
+    for key in keys:
+        if not getattr(obj, key) > 0:
+            raise ConfigError(f"{where} {key} must be > 0, got {getattr(obj, key)!r}")
+
+
+def _non_negative(where: str, obj, keys) -> None:
+    for key in keys:
+        if getattr(obj, key) < 0:
+            raise ConfigError(f"{where} {key} must be >= 0, got {getattr(obj, key)!r}")
+
+
+def _positive_per_axis(where: str, values) -> None:
+    for axis, v in zip(AXES, values):
+        if not v > 0:
+            raise ConfigError(f"{where}: must be > 0 on every axis, got {v!r} on {axis}")
+
+
+def check_robot(config: Config) -> None:
+    for name, robot in (("robot", config.robot), ("plant", config.plant_robot())):
+        _positive(f"[{name}]", robot, ("mass_kg", "wheel_inertia_kg_m2", "body_inertia_kg_m2", "wheel_radius_m",
+                                       "wheel_distance_m"))
+    angles = sorted(a % 360.0 for a in config.robot.wheel_angles_deg)
+    gaps = [angles[1] - angles[0], angles[2] - angles[1], 360.0 - angles[2] + angles[0]]
+    if any(abs(g - 120.0) > 1e-6 for g in gaps):
+        raise ConfigError(f"[robot] wheel_angles_deg {list(config.robot.wheel_angles_deg)}: M and C of eq. (2) "
+                          "need three wheels 120 deg apart")
+
+
+def check_controller(config: Config) -> None:
+    c = config.controller
+    _one_of("[controller] kind", c.kind, CONTROLLER_KINDS)
+    if (c.kp is None) != (c.kd is None):
+        raise ConfigError("[controller] give both kp and kd, or neither (then omega_n and xi)")
+    if c.kp is None and (c.omega_n is None or c.xi is None):
+        raise ConfigError("[controller] needs kp and kd, or omega_n and xi")
+    kp, kd = c.gains
+    _positive_per_axis("[controller] kp", kp)
+    _positive_per_axis("[controller] kd", kd)
+    _positive_per_axis("[controller] delta", c.delta)
+    _positive_per_axis("[controller] lambda", c.lambda_)
+    for axis, lo, hi, d in zip(AXES, c.lower_bounds, c.upper_bounds, c.delta):
+        if not lo < 0 < hi:
+            raise ConfigError(f"[controller] bounds on {axis}: need lower < 0 < upper (eq. 3), got [{lo}, {hi}]")
+        if not lo + d < hi - d:
+            raise ConfigError(f"[controller] bounds on {axis}: lower + delta ({lo + d}) must be below "
+                              f"upper - delta ({hi - d})")
+        if not lo + d <= 0 <= hi - d:
+            raise ConfigError(f"[controller] bounds on {axis}: zero velocity must lie in the dead zone "
+                              f"[lower + delta, upper - delta] = [{lo + d}, {hi - d}] so that qdot f(qdot) <= 0")
+
+
+def check_trajectory(config: Config) -> None:
+    t = config.trajectory
+    _one_of("[trajectory] name", t.name, TRAJECTORY_NAMES)
+    _positive("[trajectory]", t, ("duration_s",))
+    _one_of("[trajectory] at_end", t.at_end, AT_END)
+    for key in ("daisy", "circle", "figure_eight"):
+        _positive(f"[trajectory.{key}]", getattr(t, key), ("period_s",))
+
+
+def check_simulation(config: Config) -> None:
+    s = config.simulation
+    if not 0 < s.dt_s <= 0.1:
+        raise ConfigError(f"[simulation] dt_s must be in (0, 0.1] s, got {s.dt_s}")
+    _one_of("[simulation] integrator", s.integrator, INTEGRATOR_NAMES)
+
+
+def check_can(config: Config) -> None:
+    c = config.can
+    if len(set(c.node_ids)) != 3 or not all(0 <= n <= 0x3F for n in c.node_ids):
+        raise ConfigError(f"[can] node_ids must be three different ids in 0..63, got {list(c.node_ids)}")
+    _positive("[can]", c, ("gear_ratio",))
+    if not 10_000 <= c.bitrate <= 1_000_000:
+        raise ConfigError(f"[can] bitrate must be in 10000..1000000 bit/s (classical CAN), got {c.bitrate}")
+    _one_of("[can] torque_frame_bytes", c.torque_frame_bytes, TORQUE_FRAME_BYTES)
+
+
+def check_boards(config: Config) -> None:
+    _non_negative("[boards]", config.boards, ("encoder_period_s", "heartbeat_period_s"))
+
+
+def check_firmware_sim(config: Config) -> None:
+    f = config.firmware_sim
+    _non_negative("[firmware_sim]", f, ("watchdog_timeout_s", "velocity_noise_rev_s", "viscous_friction_nm_s_per_rad",
+                                        "encoder_cpr"))
+    _positive("[firmware_sim]", f, ("torque_limit_nm", "plant_step_s", "lockstep_step_s"))
+    encoder = config.boards.encoder_period_s
+    if encoder and f.plant_step_s > encoder + 1e-12:
+        raise ConfigError("[firmware_sim] plant_step_s must not exceed [boards] encoder_period_s")
+
+
+def check_daemon(config: Config) -> None:
+    d = config.daemon
+    if not 1.0 <= d.rate_hz <= 10_000.0:
+        raise ConfigError(f"[daemon] rate_hz must be in 1..10000, got {d.rate_hz}")
+    _positive("[daemon]", d, ("max_encoder_age_s", "heartbeat_timeout_s", "startup_timeout_s", "arming_timeout_s",
+                              "lockstep_timeout_s", "torque_limit_nm", "status_interval_s", "max_wheel_speed_rad_s",
+                              "max_inconsistent_per_s"))
+    if not 0 <= d.sched_fifo_priority <= 99:
+        raise ConfigError(f"[daemon] sched_fifo_priority must be 0 (off) or 1..99, got {d.sched_fifo_priority}")
+    if d.spin_s < 0 or d.spin_s >= 1.0 / d.rate_hz:
+        raise ConfigError(f"[daemon] spin_s must be >= 0 and below one period, got {d.spin_s}")
+    if d.max_inconsistent_per_s > 255:  # the hardware layer keeps the last 256 times
+        raise ConfigError(f"[daemon] max_inconsistent_per_s must be at most 255, got {d.max_inconsistent_per_s}")
+    if not 0 < d.max_encoder_loss <= 1:
+        raise ConfigError(f"[daemon] max_encoder_loss is a fraction in (0, 1], got {d.max_encoder_loss}")
+    if d.timer_slack_ns < 1:
+        raise ConfigError(f"[daemon] timer_slack_ns must be >= 1, got {d.timer_slack_ns}")
+    if d.max_encoder_age_s < 1.0 / d.rate_hz:
+        raise ConfigError("[daemon] max_encoder_age_s must be at least one period")
+
+
+def check_logging(config: Config) -> None:
+    lg = config.logging
+    _one_of("[logging] on_failure", lg.on_failure, ON_LOG_FAILURE)
+    if not lg.chunk_interval_s > 0 or lg.rotate_bytes < 0 or lg.rotate_s < 0:
+        raise ConfigError("[logging] chunk_interval_s must be > 0; rotate_bytes and rotate_s >= 0")
+
+
+def bus_flows(config: Config) -> list[Flow]:
+    """What the configuration puts on the bus: torques at the loop's rate, the boards' cyclic messages."""
+    axes = len(config.can.node_ids)
+    flows = [Flow("torque commands", axes * config.daemon.rate_hz, config.can.torque_frame_bytes)]
+    boards = config.boards
+    if boards.encoder_period_s:
+        flows.append(Flow("encoder estimates", axes / boards.encoder_period_s, 8))
+    if boards.heartbeat_period_s:
+        flows.append(Flow("heartbeats", axes / boards.heartbeat_period_s, 8))
+    return flows
+
+
+def budget_of(config: Config) -> Budget:
+    return bus_budget(config.can.bitrate, config.daemon.rate_hz, bus_flows(config))
+
+
+def check_budget(config: Config) -> None:
+    budget = budget_of(config)
+    if budget.load > MAX_LOAD:
+        raise ConfigError(f"[can] the bus cannot carry this: {budget.describe()}; lower [daemon] rate_hz, "
+                          "raise [can] bitrate, or send 4-byte torque frames")
+
+
+CHECKS = (check_robot, check_controller, check_trajectory, check_simulation, check_can, check_boards,
+          check_firmware_sim, check_daemon, check_logging, check_budget)
+
+
+def validate(config: Config) -> None:
+    """Every rule, section by section; raises ConfigError with one line on the first problem."""
+    for check in CHECKS:
+        check(config)

@@ -1,0 +1,256 @@
+"""The configuration's schema: one frozen dataclass per TOML section, SI units in the key names.
+
+Every choice a key allows is named once here (``CONTROLLER_KINDS``, ...), and
+the command line offers the same sets. Rules across fields are in
+:mod:`omr_rt.config.checks`; reading TOML is :mod:`omr_rt.config.loader`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from ..control.integration import INTEGRATORS
+from ..control.model import AXES, Vec3
+from ..control.trajectories import NAMES as TRAJECTORY_NAMES
+
+
+CONTROLLER_KINDS = ("bv", "ct")
+INTEGRATOR_NAMES = tuple(INTEGRATORS)
+AT_END = ("hold", "stop")  # what the daemon does after [trajectory] duration_s
+ON_LOG_FAILURE = ("continue", "stop")
+TORQUE_FRAME_BYTES = (4, 8)
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """Physical parameters of Table 1 of the paper (SI units).
+
+    ``wheel_angles_deg`` are the directions in which each wheel pushes, in the
+    body frame, measured from the body x axis. The paper's B(phi) of eq. (2)
+    corresponds to [30, -90, 150] deg, i.e. Table 1's delta_1 = pi/6 and
+    delta_2 = pi/3 = pi/2 - delta_1. M and C of eq. (2) hold for three wheels
+    120 deg apart, which :func:`validate` enforces.
+    """
+
+    mass_kg: float = 11.83
+    wheel_inertia_kg_m2: float = 5.82e-4
+    body_inertia_kg_m2: float = 0.0127
+    wheel_radius_m: float = 0.0625
+    wheel_distance_m: float = 0.287
+    wheel_angles_deg: Vec3 = (30.0, -90.0, 150.0)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Gains and velocity bounds of the CT (8) and BV (22) controllers.
+
+    Gains are given either directly (``kp``, ``kd``) or, as in the paper's
+    section 4, through ``omega_n`` [rad/s] and ``xi`` [-], with
+    kP_i = omega_n_i^2 and kD_i = 2 xi_i omega_n_i. Bounds are in m/s (x, y)
+    and rad/s (phi).
+    """
+
+    kind: str = "bv"  # CONTROLLER_KINDS
+    omega_n: Vec3 | None = (5.0, 5.0, 5.0)
+    xi: Vec3 | None = (0.85, 0.85, 0.85)
+    kp: Vec3 | None = None
+    kd: Vec3 | None = None
+    lower_bounds: Vec3 = (-0.2, -0.2, -0.35)
+    upper_bounds: Vec3 = (0.25, 0.25, 0.3)
+    delta: Vec3 = (0.0125, 0.0125, 0.0125)
+    lambda_: Vec3 = (1.0, 1.0, 1.0)
+
+    @property
+    def gains(self) -> tuple[Vec3, Vec3]:
+        """(kP, kD) per axis, from kp/kd or from omega_n/xi."""
+        if self.kp is not None and self.kd is not None:
+            return self.kp, self.kd
+        assert self.omega_n is not None and self.xi is not None
+        kp = tuple(w * w for w in self.omega_n)
+        kd = tuple(2.0 * z * w for z, w in zip(self.xi, self.omega_n))
+        return kp, kd  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class DaisyConfig:
+    """Eq. (41): a_t, r_t [m], b_t [-], m petals, one turn in period_s."""
+
+    a_t: float = 1.0
+    r_t: float = 0.7
+    b_t: float = 0.2
+    m: int = 5
+    period_s: float = 25.0
+    centre: tuple[float, float] = (0.5, 0.5)
+
+
+@dataclass(frozen=True)
+class CircleConfig:
+    """A circle of radius_m, one turn in period_s; heading phi_d = heading_amplitude_rad * cos(w t)."""
+
+    radius_m: float = 0.3
+    period_s: float = 25.0
+    centre: tuple[float, float] = (0.5, 0.5)
+    heading_amplitude_rad: float = 0.5
+
+
+@dataclass(frozen=True)
+class FigureEightConfig:
+    """Lemniscate of Gerono: x = cx + A sin(w t), y = cy + (A/2) sin(2 w t)."""
+
+    amplitude_m: float = 0.5
+    period_s: float = 30.0
+    centre: tuple[float, float] = (0.5, 0.5)
+    heading_amplitude_rad: float = 0.5
+
+
+@dataclass(frozen=True)
+class ConstantConfig:
+    """Regulation to a fixed pose [m, m, rad]."""
+
+    pose: Vec3 = (0.5, 0.5, 0.5)
+
+
+@dataclass(frozen=True)
+class TrajectoryConfig:
+    name: str = "daisy"
+    duration_s: float = 25.0
+    at_end: str = "hold"  # AT_END: what the daemon does after duration_s
+    daisy: DaisyConfig = field(default_factory=DaisyConfig)
+    circle: CircleConfig = field(default_factory=CircleConfig)
+    figure_eight: FigureEightConfig = field(default_factory=FigureEightConfig)
+    constant: ConstantConfig = field(default_factory=ConstantConfig)
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """Offline simulator: fixed step dt_s [s], integrator, initial state."""
+
+    dt_s: float = 0.001
+    integrator: str = "euler"  # INTEGRATOR_NAMES
+    initial_pose: Vec3 = (0.0, 0.0, 0.0)
+    initial_velocity: Vec3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class PlantOverrides:
+    """Parameters of the simulated robot where they differ from [robot].
+
+    Unset fields take the [robot] value; set them to study model mismatch.
+    """
+
+    mass_kg: float | None = None
+    wheel_inertia_kg_m2: float | None = None
+    body_inertia_kg_m2: float | None = None
+    wheel_radius_m: float | None = None
+    wheel_distance_m: float | None = None
+
+
+@dataclass(frozen=True)
+class CanConfig:
+    """The bus and the motor boards on it (ODrive CANSimple).
+
+    ``interface``/``channel`` are python-can's: "socketcan"/"vcan0" on a robot,
+    "localcan"/<name> where the kernel has no SocketCAN, or any other
+    python-can interface. ``node_ids`` are the boards of wheels 1, 2, 3.
+    ``gear_ratio`` is motor turns per wheel turn (1: direct drive).
+    """
+
+    interface: str = "localcan"
+    channel: str = "omr"
+    bitrate: int = 1_000_000
+    node_ids: tuple[int, int, int] = (0, 1, 2)
+    gear_ratio: float = 1.0
+    torque_frame_bytes: int = 4  # Set_Input_Torque payload sent: 4 (f32) or 8 (zero padded)
+
+
+@dataclass(frozen=True)
+class BoardsConfig:
+    """What the motor boards send, as configured on them (ODrive: ``<axis>.config.can``).
+
+    The daemon expects these (its loss monitor and the bus budget), and
+    ``firmware-sim`` sends at them. Periods in s; 0: the board does not send it.
+    """
+
+    encoder_period_s: float = 0.001  # ODrive encoder_msg_rate_ms = 1 (its default 10 is too slow)
+    heartbeat_period_s: float = 0.1  # ODrive heartbeat_msg_rate_ms = 100
+
+
+@dataclass(frozen=True)
+class FirmwareSimConfig:
+    """The simulated motor boards (``firmware-sim``); they send at the [boards] periods."""
+
+    watchdog_timeout_s: float = 0.1  # 0: watchdog off
+    torque_limit_nm: float = 20.0  # at the motor, as ODrive's axis torque limit
+    plant_step_s: float = 0.001  # internal integration step, <= encoder_period_s
+    lockstep_step_s: float = 0.001  # simulated time per full set of torque commands
+    encoder_cpr: int = 0  # counts per motor revolution; 0: no quantisation
+    velocity_noise_rev_s: float = 0.0  # std dev of velocity estimate noise
+    viscous_friction_nm_s_per_rad: float = 0.0  # at the wheel
+    seed: int = 1
+    faults: list[str] = field(default_factory=list)  # fault specs, as firmware-sim --fault (README)
+
+
+@dataclass(frozen=True)
+class DaemonConfig:
+    """The control loop (``omr-rt run``). Times in s; torque at the wheel in N m."""
+
+    rate_hz: float = 1000.0
+    # FAULT when an axis's newest estimate is older; 0.1 s rides out the 30-60 ms stalls measured
+    # on shared VMs, a SCHED_FIFO robot computer can run tighter (config/robot.toml)
+    max_encoder_age_s: float = 0.1
+    heartbeat_timeout_s: float = 0.3  # FAULT when an axis's heartbeat is older
+    startup_timeout_s: float = 5.0  # wait this long for every board's heartbeat
+    arming_timeout_s: float = 2.0  # and this long for closed loop
+    lockstep_timeout_s: float = 2.0  # lockstep: wait this long for a tick's estimates
+    torque_limit_nm: float = 15.0  # commands are clamped to +-this
+    max_wheel_speed_rad_s: float = 200.0  # faster estimates are implausible: rejected
+    max_inconsistent_per_s: int = 20  # FAULT above this many inconsistent estimates of a node in 1 s
+    max_encoder_loss: float = 0.5  # FAULT when this fraction of ticks (over ~1 s) lacks fresh data
+    sched_fifo_priority: int = 0  # 1-99 asks for SCHED_FIFO; 0 leaves SCHED_OTHER
+    cpu_affinity: list[int] = field(default_factory=list)  # e.g. [1]; empty: any CPU
+    lock_memory: bool = False  # mlockall
+    timer_slack_ns: int = 1000
+    spin_s: float = 0.0  # sleep to this long before each deadline, then spin (handling frames as they arrive)
+    freeze_gc: bool = True  # no garbage collection inside the running loop
+    status_interval_s: float = 5.0  # systemd STATUS= updates
+
+
+@dataclass(frozen=True)
+class LoggingConfig:
+    """MCAP logging of all traffic, off the real-time path."""
+
+    enabled: bool = True
+    folder: str = "logs"
+    chunk_interval_s: float = 1.0  # a crash loses at most about this much
+    rotate_bytes: int = 0  # start a new file past this size; 0: never
+    rotate_s: float = 0.0  # start a new file after this long; 0: never
+    on_failure: str = "continue"  # ON_LOG_FAILURE: the log cannot be written (disk full): go on, or stop
+
+
+@dataclass(frozen=True)
+class Config:
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    plant: PlantOverrides = field(default_factory=PlantOverrides)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    simulation: SimulationConfig = field(default_factory=SimulationConfig)
+    can: CanConfig = field(default_factory=CanConfig)
+    boards: BoardsConfig = field(default_factory=BoardsConfig)
+    firmware_sim: FirmwareSimConfig = field(default_factory=FirmwareSimConfig)
+    daemon: DaemonConfig = field(default_factory=DaemonConfig)
+    logging: LoggingConfig = field(default_factory=LoggingConfig)
+    source: str = "<defaults>"
+    text: str = ""  # the TOML it was loaded from, for the log
+    warnings: tuple[str, ...] = ()  # keys read from where they used to be (see loader.MOVED)
+
+    def plant_robot(self) -> RobotConfig:
+        """The robot the plant simulates: [robot] with [plant] overrides."""
+        changes = {k: v for k, v in dataclasses.asdict(self.plant).items() if v is not None}
+        return dataclasses.replace(self.robot, **changes)
+
+    def replace(self, **sections) -> "Config":
+        return dataclasses.replace(self, **sections)
+
+
+SECTIONS = tuple(f.name for f in dataclasses.fields(Config) if f.name not in ("source", "text", "warnings"))

@@ -1,0 +1,61 @@
+"""The project's MCAP files as a python-can log format (suffix ``.mcap``).
+
+Registered through python-can's ``can.io.message_writer`` and
+``can.io.message_reader`` entry points, so ``can.LogReader("run.mcap")``,
+``can.Logger("out.mcap")``, ``python -m can.logger -f out.mcap``,
+``python -m can.logconvert run.mcap run.asc`` and ``python -m can.player
+run.mcap`` work. Frames go to ``/can/rx`` or ``/can/tx`` by ``msg.is_rx``, in
+the same JSON layout the daemon writes, so ``omr-rt replay`` reads either.
+"""
+
+from __future__ import annotations
+
+import can
+from can.io.generic import MessageReader, SizedMessageWriter
+
+from .layout import FRAME_TOPICS, RX_TOPIC, SOURCE_METADATA, TX_TOPIC, frame_message
+from .reader import McapLog
+from .writer import LogWriter
+
+
+class McapCanWriter(SizedMessageWriter):
+    def __init__(self, file, **kwargs):
+        if not isinstance(file, (str, bytes)) and not hasattr(file, "__fspath__"):
+            raise ValueError("the MCAP writer needs a file name")
+        self._writer = LogWriter(file)
+        self._writer.add_metadata(SOURCE_METADATA, {"writer": "python-can"})
+
+    def on_message_received(self, msg: can.Message) -> None:
+        topic = RX_TOPIC if msg.is_rx else TX_TOPIC
+        data = b"" if msg.is_remote_frame else bytes(msg.data)
+        self._writer.add(topic, int(msg.timestamp * 1e9),
+                         frame_message(msg.timestamp, msg.arbitration_id, data, msg.is_remote_frame,
+                                       msg.is_extended_id, msg.is_error_frame, msg.dlc))
+
+    def file_size(self) -> int:
+        return self._writer.bytes_written()
+
+    def stop(self) -> None:
+        self._writer.finish()
+
+
+def frame_to_message(topic: str, frame: dict) -> can.Message:
+    return can.Message(timestamp=frame["timestamp"], arbitration_id=frame["id"],
+                       is_extended_id=frame["is_extended"], is_remote_frame=frame["is_rtr"],
+                       is_error_frame=frame["is_error"], dlc=frame["dlc"],
+                       data=bytes(frame["data"]) if not frame["is_rtr"] else None,
+                       is_rx=topic == RX_TOPIC)
+
+
+class McapCanReader(MessageReader):
+    """Every frame of /can/rx and /can/tx, in file order (the order they were seen)."""
+
+    def __init__(self, file, **kwargs):
+        self.log = McapLog(file)
+
+    def __iter__(self):
+        for topic, _, frame in self.log.messages(topics=FRAME_TOPICS):
+            yield frame_to_message(topic, frame)
+
+    def stop(self) -> None:
+        pass

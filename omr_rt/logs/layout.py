@@ -1,0 +1,219 @@
+"""The log's layout in one place: topics, schemas, metadata names and the records.
+
+Everything that writes or reads an omr-rt MCAP file takes its names from
+here (after the mcap library's ``well_known.py`` and ``records.py``).
+
+Channels (message encoding ``json``, a ``jsonschema`` schema each; Foxglove
+and ``mcap cat --json`` decode them with no code of this project):
+
+  /omr/state    per control step: t, q, qdot, q_d, qdot_d, tau, tau_ct, tau_lv, f, a
+  /can/rx       every frame received, fields as ROS 2 can_msgs/msg/Frame plus the bus timestamp
+  /can/tx       every frame sent
+  /omr/timing   per tick: tick, wake_latency_us, compute_us, missed
+  /omr/events   lifecycle and faults: t, level, event, detail
+
+Times: ``log_time`` is integer nanoseconds (simulated time for offline runs,
+CLOCK_REALTIME for the daemon); inside messages, ``t`` is seconds since the
+start of the run.
+
+Records are what the daemon's loop hands its logger process: plain tuples
+tagged with their kind (a named type pickles several times slower), built by
+the functions below and read back as the named types by :func:`decode`.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import NamedTuple
+
+from ..canbus.frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_RTR
+from ..metrics.record import STATE_FIELDS
+
+# -- topics and metadata names ------------------------------------------------------
+
+STATE_TOPIC = "/omr/state"
+RX_TOPIC = "/can/rx"
+TX_TOPIC = "/can/tx"
+TIMING_TOPIC = "/omr/timing"
+EVENTS_TOPIC = "/omr/events"
+FRAME_TOPICS = (RX_TOPIC, TX_TOPIC)
+
+CONFIG_METADATA = "omr_rt.config"  # source, toml: the effective config
+RUN_METADATA = "omr_rt.run"  # controller, trajectory, dt_s, bounds, mode: how to read the state channel
+SUMMARY_METADATA = "omr_rt.summary"  # json: the run's summary, written at its end
+SOURCE_METADATA = "omr_rt.source"  # writer: a file written by python-can's tools
+EVENT_LEVELS = ("info", "warning", "fault")
+
+# -- schemas ---------------------------------------------------------------------------
+
+_VEC3 = {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3}
+
+STATE_SCHEMA = {
+    "title": "omr_rt.State",
+    "description": "One control step. SI units: m, rad, m/s, rad/s, N m (wheel torques).",
+    "type": "object",
+    "properties": {"t": {"type": "number", "description": "time since start [s]"},
+                   **{name: _VEC3 for name in STATE_FIELDS}},
+}
+FRAME_SCHEMA = {
+    "title": "omr_rt.CanFrame",
+    "description": "A classical CAN frame, field names as ROS 2 can_msgs/msg/Frame.",
+    "type": "object",
+    "properties": {
+        "timestamp": {"type": "number", "description": "bus timestamp [s] (kernel or localcan)"},
+        "id": {"type": "integer"},
+        "is_rtr": {"type": "boolean"},
+        "is_extended": {"type": "boolean"},
+        "is_error": {"type": "boolean"},
+        "dlc": {"type": "integer"},
+        "data": {"type": "array", "items": {"type": "integer", "minimum": 0, "maximum": 255}},
+    },
+}
+TIMING_SCHEMA = {
+    "title": "omr_rt.Timing",
+    "type": "object",
+    "properties": {
+        "tick": {"type": "integer"},
+        "wake_latency_us": {"type": "number", "description": "wake-up lateness after the deadline"},
+        "compute_us": {"type": "number", "description": "read + update + write"},
+        "missed": {"type": "integer", "description": "ticks skipped before this one"},
+    },
+}
+EVENT_SCHEMA = {
+    "title": "omr_rt.Event",
+    "type": "object",
+    "properties": {
+        "t": {"type": "number"},
+        "level": {"type": "string", "enum": list(EVENT_LEVELS)},
+        "event": {"type": "string"},
+        "detail": {"type": "string"},
+    },
+}
+CHANNELS = {STATE_TOPIC: STATE_SCHEMA, RX_TOPIC: FRAME_SCHEMA, TX_TOPIC: FRAME_SCHEMA,
+            TIMING_TOPIC: TIMING_SCHEMA, EVENTS_TOPIC: EVENT_SCHEMA}
+
+# -- messages (what the channels hold) ----------------------------------------------------
+
+
+def frame_message(timestamp: float, arbitration_id: int, data: bytes, is_rtr=False, is_extended=False,
+                  is_error=False, dlc=None) -> dict:
+    return {"timestamp": timestamp, "id": arbitration_id, "is_rtr": is_rtr, "is_extended": is_extended,
+            "is_error": is_error, "dlc": len(data) if dlc is None else dlc, "data": list(data)}
+
+
+def frame_record(message: dict) -> tuple:
+    """A frame message read back as a frame record of :mod:`omr_rt.canbus.frames`."""
+    flags = (FLAG_EXTENDED if message["is_extended"] else 0) | (FLAG_RTR if message["is_rtr"] else 0) \
+        | (FLAG_ERROR if message["is_error"] else 0)
+    return (message["timestamp"], message["id"], flags, message["dlc"],
+            b"" if message["is_rtr"] else bytes(message["data"]))
+
+
+def state_message(t: float, q, qdot, q_d, qdot_d, tau, tau_ct, tau_lv, f, a) -> dict:
+    return {"t": t, "q": list(q), "qdot": list(qdot), "q_d": list(q_d), "qdot_d": list(qdot_d),
+            "tau": list(tau), "tau_ct": list(tau_ct), "tau_lv": list(tau_lv), "f": list(f), "a": list(a)}
+
+
+def run_metadata(controller: str, trajectory: str, dt_s: float, lower, upper, mode: str) -> dict[str, str]:
+    """The ``omr_rt.run`` metadata record: what a reader needs to interpret the state channel."""
+    return {"controller": controller, "trajectory": trajectory, "dt_s": repr(dt_s),
+            "lower_bounds": json.dumps(list(lower)), "upper_bounds": json.dumps(list(upper)), "mode": mode}
+
+
+class RunInfo(NamedTuple):
+    """``omr_rt.run`` read back; "?" and zeros where a file (from can.logger, say) has none."""
+
+    controller: str
+    trajectory: str
+    dt_s: float
+    lower_bounds: tuple
+    upper_bounds: tuple
+    mode: str
+
+
+def parse_run_metadata(metadata: dict) -> RunInfo:
+    info = metadata.get(RUN_METADATA, {})
+    return RunInfo(info.get("controller", "?"), info.get("trajectory", "?"), float(info.get("dt_s") or 0.001),
+                   tuple(json.loads(info.get("lower_bounds", "[0, 0, 0]"))),
+                   tuple(json.loads(info.get("upper_bounds", "[0, 0, 0]"))), info.get("mode", "?"))
+
+
+# -- records: the loop -> logger hand-over ------------------------------------------------
+
+FRAMES_RECEIVED, FRAMES_SENT, STATE, TIMING, EVENT, METADATA = range(6)
+
+
+class FramesReceived(NamedTuple):
+    frames: list  # [(timestamp_s, arbitration_id, flags, dlc, data)], each with its bus timestamp
+
+
+class FramesSent(NamedTuple):
+    frames: list  # [(arbitration_id, flags, dlc, data)]
+    stamp: float  # their common send time [s]
+
+
+class StateRecord(NamedTuple):
+    wall_ns: int
+    t: float
+    q: tuple
+    qdot: tuple
+    q_d: tuple
+    qdot_d: tuple
+    tau: tuple
+    tau_ct: tuple
+    tau_lv: tuple
+    f: tuple
+    a: tuple
+
+
+class TimingRecord(NamedTuple):
+    wall_ns: int
+    tick: int
+    wake_latency_us: float
+    compute_us: float
+    missed: int
+
+
+class EventRecord(NamedTuple):
+    wall_ns: int
+    t: float
+    level: str
+    event: str
+    detail: str
+
+
+class MetadataRecord(NamedTuple):
+    name: str
+    data: dict
+
+
+RECORD_TYPES = (FramesReceived, FramesSent, StateRecord, TimingRecord, EventRecord, MetadataRecord)
+
+
+def frames_received(frames: list) -> tuple:
+    return (FRAMES_RECEIVED, frames)
+
+
+def frames_sent(frames: list, stamp: float) -> tuple:
+    return (FRAMES_SENT, frames, stamp)
+
+
+def state_record(wall_ns: int, t: float, q, qdot, q_d, qdot_d, tau, tau_ct, tau_lv, f, a) -> tuple:
+    return (STATE, wall_ns, t, q, qdot, q_d, qdot_d, tau, tau_ct, tau_lv, f, a)
+
+
+def timing_record(wall_ns: int, tick: int, wake_latency_us: float, compute_us: float, missed: int) -> tuple:
+    return (TIMING, wall_ns, tick, wake_latency_us, compute_us, missed)
+
+
+def event_record(wall_ns: int, t: float, level: str, event: str, detail: str) -> tuple:
+    return (EVENT, wall_ns, t, level, event, detail)
+
+
+def metadata_record(name: str, data: dict) -> tuple:
+    return (METADATA, name, data)
+
+
+def decode(record: tuple):
+    """A handed-over tuple as its named type."""
+    return RECORD_TYPES[record[0]]._make(record[1:])

@@ -1,0 +1,240 @@
+"""The daemon's logger: a child process that turns tick records into MCAP.
+
+The control loop must not pay for JSON encoding, compression or disk writes,
+so it hands each tick's records to this process over a ``SOCK_SEQPACKET``
+socketpair (atomic messages; non-blocking, never waits). The child encodes and
+writes them with :class:`~omr_rt.logs.writer.LogWriter`, rotates files by size or
+time, and finishes the file when the loop closes the socket -- also when the
+daemon is killed, since the kernel closes the socket then. It ignores SIGINT
+and SIGTERM: the daemon decides when logging ends.
+
+The records are those of :mod:`omr_rt.logs.layout`, pickled a tick's batch at a
+time. If the logger falls behind, batches wait in a bounded backlog
+(:data:`BACKLOG_BATCHES`); past it the oldest are dropped and counted, never
+waited for.
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+import pickle
+import signal
+import socket
+import sys
+import time
+from pathlib import Path
+
+from ..canbus.frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_RTR
+from ..errors import LogError
+from . import layout
+from .layout import (EVENT, EVENTS_TOPIC, FRAMES_RECEIVED, FRAMES_SENT, METADATA, RUN_METADATA, RX_TOPIC, STATE,
+                     STATE_TOPIC, TIMING, TIMING_TOPIC, TX_TOPIC, frame_message, state_message)
+from .writer import LogWriter
+
+BACKLOG_BATCHES = 10_000  # about 10 s of ticks at 1 kHz before records are dropped
+
+
+def log_path(folder: str | Path, start: float, index: int = 0, explicit: str | None = None) -> Path:
+    """logs/omr-YYYYmmdd-HHMMSS.mcap (or the explicit name), -001, -002 ... when rotated."""
+    if explicit:
+        base = Path(explicit)
+    else:
+        base = Path(folder) / time.strftime("omr-%Y%m%d-%H%M%S.mcap", time.localtime(start))
+    return base if index == 0 else base.with_name(f"{base.stem}-{index:03d}{base.suffix}")
+
+
+class _Files:
+    """The file being written, and the rotation to the next."""
+
+    def __init__(self, folder, explicit, config_source, config_text, chunk_interval_s, rotate_bytes, rotate_s,
+                 run_info):
+        self.folder, self.explicit, self.run_info = folder, explicit, run_info
+        self.config_source, self.config_text = config_source, config_text
+        self.chunk_interval_s, self.rotate_bytes, self.rotate_s = chunk_interval_s, rotate_bytes, rotate_s
+        self.start = time.time()
+        self.index = 0
+        self.writer = self._open()
+
+    def _open(self) -> LogWriter:
+        writer = LogWriter(log_path(self.folder, self.start, self.index, self.explicit), self.chunk_interval_s)
+        writer.add_config(self.config_source, self.config_text)
+        writer.add_metadata(RUN_METADATA, self.run_info)
+        self.opened = time.monotonic()
+        return writer
+
+    def maybe_rotate(self) -> None:
+        w = self.writer
+        if (self.rotate_bytes and w.bytes_written() >= self.rotate_bytes) or \
+                (self.rotate_s and time.monotonic() - self.opened >= self.rotate_s):
+            w.finish()
+            self.index += 1
+            self.writer = self._open()
+
+
+def _add_frames(writer: LogWriter, topic: str, frames, common_stamp) -> None:
+    add = writer.add
+    for frame in frames:
+        stamp, (ident, flags, dlc, data) = (frame[0], frame[1:]) if common_stamp is None else (common_stamp, frame)
+        add(topic, int(stamp * 1e9), frame_message(stamp, ident, data, bool(flags & FLAG_RTR),
+                                                   bool(flags & FLAG_EXTENDED), bool(flags & FLAG_ERROR), dlc))
+
+
+def write_records(writer: LogWriter, records) -> None:
+    """Write handed-over records (tuples of :mod:`omr_rt.logs.layout`) to their channels."""
+    for rec in records:
+        kind = rec[0]
+        if kind == FRAMES_RECEIVED:
+            _add_frames(writer, RX_TOPIC, rec[1], None)
+        elif kind == FRAMES_SENT:
+            _add_frames(writer, TX_TOPIC, rec[1], rec[2])
+        elif kind == STATE:
+            s = layout.decode(rec)
+            writer.add(STATE_TOPIC, s.wall_ns, state_message(s.t, s.q, s.qdot, s.q_d, s.qdot_d, s.tau, s.tau_ct,
+                                                              s.tau_lv, s.f, s.a))
+        elif kind == TIMING:
+            timing = layout.decode(rec)
+            writer.add(TIMING_TOPIC, timing.wall_ns, {"tick": timing.tick, "wake_latency_us": timing.wake_latency_us,
+                                                      "compute_us": timing.compute_us, "missed": timing.missed})
+        elif kind == EVENT:
+            e = layout.decode(rec)
+            writer.add(EVENTS_TOPIC, e.wall_ns, {"t": e.t, "level": e.level, "event": e.event, "detail": e.detail})
+        elif kind == METADATA:
+            writer.add_metadata(rec[1], rec[2])
+
+
+def background_cpus(loop_cpus) -> set[int]:
+    """The CPUs for background work: all but the loop's, unless that leaves none."""
+    every = set(range(os.cpu_count() or 1))
+    return (every - set(loop_cpus)) or every
+
+
+def logger_main(sock: socket.socket, files_args: tuple, loop_cpus=()) -> int:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    # a background job: never compete with the loop, nor run on its CPU while it sleeps
+    # (the logger's JSON and compression would evict the loop's code and data from the caches)
+    # SCHED_IDLE: it runs only when its CPUs have nothing else to do, so it never preempts
+    # the simulator or another process that holds the bus lock
+    for step in (lambda: os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0)),
+                 lambda: os.sched_setaffinity(0, background_cpus(loop_cpus))):
+        try:
+            step()
+        except (OSError, AttributeError):
+            pass
+    files = _Files(*files_args)
+    try:
+        while True:
+            data = sock.recv(1 << 20)
+            if not data:
+                break
+            write_records(files.writer, pickle.loads(data))
+            files.maybe_rotate()
+    except (OSError, LogError) as exc:
+        # e.g. the disk is full: the file keeps its complete chunks; the loop goes on without us
+        print(f"omr-rt: logger: stopped writing {files.writer.path}: {getattr(exc, 'strerror', None) or exc}",
+              file=sys.stderr)
+        return 1
+    try:
+        files.writer.finish()
+    except OSError as exc:
+        print(f"omr-rt: logger: cannot finish {files.writer.path}: {exc.strerror}", file=sys.stderr)
+        return 1
+    return 0
+
+
+class HandOver:
+    """The loop's end of a socket to another process: ``add`` records during a tick, ``flush``
+    once per tick. Never blocks: a batch the socket cannot take now waits in a backlog of at
+    most ``capacity`` batches; past that the oldest is dropped and counted. Real-time safe
+    (one pickle and at most a few non-blocking sends per flush)."""
+
+    def __init__(self, sock: socket.socket, capacity: int = BACKLOG_BATCHES):
+        sock.setblocking(False)
+        self.sock = sock
+        self.capacity = capacity
+        self.pending: list = []
+        self.backlog: collections.deque = collections.deque()
+        self.dropped_batches = 0
+        self.batches = 0  # handed over
+        self.failed = False  # the peer is gone (it could not write, or died)
+
+    def add(self, record) -> None:
+        self.pending.append(record)
+
+    def flush(self) -> None:
+        """Hand the pending records over without blocking."""
+        if self.pending:
+            self.backlog.append(pickle.dumps(self.pending, protocol=pickle.HIGHEST_PROTOCOL))
+            self.pending = []
+            if len(self.backlog) > self.capacity:
+                self.backlog.popleft()
+                self.dropped_batches += 1
+        while self.backlog:
+            try:
+                self.sock.send(self.backlog[0])
+            except BlockingIOError:
+                return
+            except OSError:
+                self.failed = True
+                self.dropped_batches += len(self.backlog)
+                self.backlog.clear()
+                return
+            self.backlog.popleft()
+            self.batches += 1
+
+    def drain(self, timeout_s: float) -> None:
+        """Flush until the backlog is empty or ``timeout_s`` has passed (not for the loop)."""
+        self.flush()
+        deadline = time.monotonic() + timeout_s
+        while self.backlog and time.monotonic() < deadline:
+            time.sleep(0.005)
+            self.flush()
+
+
+class LogClient(HandOver):
+    """Forks the logger process and hands it the loop's records."""
+
+    def __init__(self, folder, explicit, config_source, config_text, chunk_interval_s=1.0,
+                 rotate_bytes=0, rotate_s=0.0, run_info=None, loop_cpus=()):
+        parent, child = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        self.first_path = log_path(folder, time.time(), 0, explicit)
+        try:
+            self.first_path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            parent.close(), child.close()
+            raise LogError(f"cannot create log folder {self.first_path.parent}: {exc.strerror}") from exc
+        args = (folder, explicit, config_source, config_text, chunk_interval_s, rotate_bytes, rotate_s,
+                run_info or {})
+        sys.stdout.flush(), sys.stderr.flush()
+        self.pid = os.fork()
+        if self.pid == 0:  # the logger
+            parent.close()
+            code = 1
+            try:
+                code = logger_main(child, args, loop_cpus)
+            finally:
+                os._exit(code)
+        child.close()
+        for size in (4 << 20, 1 << 20, 256 << 10):
+            try:
+                parent.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, size)
+                break
+            except OSError:
+                continue
+        super().__init__(parent)
+
+    def close(self, timeout_s: float = 30.0) -> int:
+        """Send what is left, close the socket and wait for the logger to finish the file."""
+        deadline = time.monotonic() + timeout_s
+        self.drain(timeout_s)
+        self.sock.close()
+        while True:
+            pid, status = os.waitpid(self.pid, os.WNOHANG)
+            if pid:
+                return os.waitstatus_to_exitcode(status)
+            if time.monotonic() > deadline:
+                os.kill(self.pid, signal.SIGKILL)
+                os.waitpid(self.pid, 0)
+                return -9
+            time.sleep(0.01)

@@ -1,0 +1,93 @@
+"""Real-time set-up of a process, and absolute-deadline sleeping, for Linux loops.
+
+Each set-up step is tried where the system allows it and reported as a warning
+where it does not (no root, no CAP_SYS_NICE, not Linux). Figures measured on
+the project's machines are in the README's timing section.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import gc
+import os
+import time
+
+PR_SET_TIMERSLACK = 29
+MCL_CURRENT, MCL_FUTURE = 1, 2
+_libc = None
+
+
+def libc():
+    global _libc
+    if _libc is None:
+        _libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+    return _libc
+
+
+def set_timer_slack(ns: int) -> str | None:
+    """prctl(PR_SET_TIMERSLACK): sleeps end within ``ns`` of their deadline (default 50 us)."""
+    try:
+        if libc().prctl(PR_SET_TIMERSLACK, ctypes.c_ulong(ns), 0, 0, 0) != 0:
+            return f"timer slack not set: {os.strerror(ctypes.get_errno())}"
+    except (OSError, AttributeError) as exc:
+        return f"timer slack not set: {exc}"
+    return None
+
+
+def set_fifo(priority: int) -> str | None:
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:
+        return f"SCHED_FIFO {priority} not available ({exc.strerror if isinstance(exc, OSError) else exc}); running SCHED_OTHER"
+    return None
+
+
+def set_affinity(cpus) -> str | None:
+    try:
+        os.sched_setaffinity(0, set(cpus))
+    except (OSError, AttributeError, ValueError) as exc:
+        return f"CPU affinity {sorted(cpus)} not set: {exc}"
+    return None
+
+
+def lock_memory() -> str | None:
+    try:
+        if libc().mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
+            return f"mlockall failed: {os.strerror(ctypes.get_errno())}"
+    except (OSError, AttributeError) as exc:
+        return f"mlockall failed: {exc}"
+    return None
+
+
+def set_up(timer_slack_ns: int, cpu_affinity=(), lock: bool = False, fifo_priority: int = 0) -> list[str]:
+    """Every step the configuration asks for, in order; the warnings of those the system refused."""
+    steps = [set_timer_slack(timer_slack_ns)]
+    if cpu_affinity:
+        steps.append(set_affinity(cpu_affinity))
+    if lock:
+        steps.append(lock_memory())
+    if fifo_priority:
+        steps.append(set_fifo(fifo_priority))
+    return [warning for warning in steps if warning]
+
+
+def freeze_garbage_collection() -> None:
+    """Move everything allocated so far out of the collector's sight and stop
+    automatic collections: a full collection can pause a loop for milliseconds.
+    The loop calls :func:`gc.collect` itself where it can afford to (never in a tick)."""
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+
+
+def sleep_until(deadline: float) -> None:
+    """Sleep until about ``deadline`` (time.monotonic() [s]); returns at once if it passed.
+
+    Sleeping alone ends 50-500 us late here (timer slack, wake-up); the daemon
+    sleeps to ``spin_s`` before its deadline and spins the rest, which with
+    SCHED_FIFO gave a lateness p99 of about 5-75 us on the project's machines.
+    """
+    remaining = deadline - time.monotonic()
+    if remaining > 0:
+        time.sleep(remaining)
