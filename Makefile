@@ -26,7 +26,7 @@ test-vcan: $(STAMP)
 	scripts/test-vcan.sh
 
 bench: $(STAMP)
-	$(BIN)/python bench/run.py
+	$(BIN)/python -m bench
 
 soak: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow

@@ -1,7 +1,7 @@
 """Bench helper processes on localcan.
 
-    python bench/can_peer.py CHANNEL echo [BUSY_US]       send every frame back with id + 1
-    python bench/can_peer.py CHANNEL stream RATE SECONDS  send RATE frames/s stamped with
+    python -m bench.can_peer CHANNEL echo [BUSY_US]       send every frame back with id + 1
+    python -m bench.can_peer CHANNEL stream RATE SECONDS  send RATE frames/s stamped with
         CLOCK_MONOTONIC, receive everyone else's, print JSON latencies and counts
 """
 

@@ -1,6 +1,6 @@
 """Write a synthetic daemon log: SECONDS at 1 kHz, every channel, in the daemon's layout.
 
-    python bench/synth_log.py OUT.mcap SECONDS
+    python -m bench.synth_log OUT.mcap SECONDS
 
 Per tick: 3 encoder frames received, 3 torque frames sent, a state and a timing
 message (8 messages), heartbeats at 10 Hz. JSON is formatted from templates
@@ -12,14 +12,10 @@ import json
 import math
 import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from mcap.writer import CompressionType, Writer
 
-from mcap.writer import CompressionType, Writer  # noqa: E402
-
-from omr_rt.logs.layout import RUN_METADATA, run_metadata  # noqa: E402
-from omr_rt.logs.layout import CHANNELS  # noqa: E402
+from omr_rt.logs.layout import CHANNELS, RUN_METADATA, run_metadata
 
 
 def main(path: str, seconds: float) -> int:

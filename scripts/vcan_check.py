@@ -17,10 +17,8 @@ import json
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from omr_rt.canbus import cansimple as cs  # noqa: E402
-from omr_rt.logs.reader import McapLog  # noqa: E402
+from omr_rt.canbus import cansimple as cs
+from omr_rt.logs.reader import McapLog
 
 HOST_COMMANDS = {cs.Estop.CMD, cs.SetAxisState.CMD, cs.SetControllerMode.CMD, cs.SetInputTorque.CMD,
                  cs.Reboot.CMD, cs.ClearErrors.CMD}
