@@ -32,7 +32,7 @@ from ..logs.layout import SUMMARY_METADATA, event_record, frames_received, frame
 from ..logs.logger import LogClient
 from ..metrics.runstats import RunStats
 from ..realtime import setup as rt
-from ..realtime.clocks import LockstepClock, RealtimeClock
+from ..realtime.clocks import Every, LockstepClock, RealtimeClock
 from .hardware import RX, OdriveAxes
 from .loop import Loop
 from .phases import Arming, Fresh, Running, Starting
@@ -92,7 +92,8 @@ class Daemon:
         self.running: Running | None = None
         self.log_failed_at: float | None = None
         self.warnings: list[str] = list(config.warnings)
-        self._next_watchdog = self._next_status = 0.0
+        self._watchdog = Every(self.notifier.watchdog_interval_s)  # systemd's WatchdogSec / 2
+        self._status = Every(config.daemon.status_interval_s)
 
     # -- events, logging, systemd --------------------------------------------------------
 
@@ -117,15 +118,11 @@ class Daemon:
             log.flush()
             if log.failed and self.log_failed_at is None:
                 self._log_failed()
-        every = self.notifier.watchdog_interval_s
-        if every and now >= self._next_watchdog:
+        if self._watchdog.due(now):
             self.notifier.watchdog()
-            self._next_watchdog = now + every
-        if now >= self._next_status:
-            if self._next_status and self.state == "RUNNING":
-                self.notifier.status(f"RUNNING t={self.running.t:.1f}s ticks={self.stats.ticks} "
-                                     f"misses={self.stats.deadline_misses}")
-            self._next_status = now + self.config.daemon.status_interval_s
+        if self._status.due(now) and self.state == "RUNNING":
+            self.notifier.status(f"RUNNING t={self.running.t:.1f}s ticks={self.stats.ticks} "
+                                 f"misses={self.stats.deadline_misses}")
 
     def _log_failed(self) -> None:
         """The logger is gone (disk full, or it died): go on controlling, or stop, per config."""

@@ -120,3 +120,19 @@ class LockstepClock:
 
     def advance(self, tick: int, done: float) -> tuple[int, int]:
         return tick + 1, 0
+
+
+class Every:
+    """A periodic chore inside a loop (a watchdog ping, a status line): ``due(now)`` is True at the
+    first call and then once ``interval_s`` has passed since the last True; an interval of 0 is
+    never due. Real-time safe."""
+
+    def __init__(self, interval_s: float):
+        self.interval_s = interval_s
+        self._next = None
+
+    def due(self, now: float) -> bool:
+        if not self.interval_s or (self._next is not None and now < self._next):
+            return False
+        self._next = now + self.interval_s
+        return True
