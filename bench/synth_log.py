@@ -44,7 +44,7 @@ def main(path: str, seconds: float) -> int:
                          f'"is_error":false,"dlc":4,"data":[0,0,{k & 255},62]}}').encode()
                 w.add_message(tx, ns, frame, ns)
             v = f"[{s:.6f},{0.5 * s:.6f},{0.1 * s:.6f}]"
-            state = (f'{{"t":{t:.3f},"q":{v},"qdot":{v},"q_d":{v},"qdot_d":{v},"tau":{v},"tau_ct":{v},'
+            state = (f'{{"t":{t:.3f},"q":{v},"qdot":{v},"q_d":{v},"qdot_d":{v},"qddot_d":{v},"tau":{v},"tau_ct":{v},'
                      f'"tau_lv":[0.0,0.0,0.0],"f":[0.0,0.0,0.0],"a":[1.0,1.0,1.0]}}').encode()
             w.add_message(st, ns, state, ns)
             w.add_message(tm, ns, f'{{"tick":{k},"wake_latency_us":{5 + k % 7},"compute_us":{70 + k % 13},'

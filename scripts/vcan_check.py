@@ -77,8 +77,11 @@ def main(out: Path) -> int:
     skew = max(abs(a[0] - b[0]) for a, b in zip(boards, logged["rx"]))
     if skew > 2e-6:
         return fail(f"receive timestamps differ from the kernel's by up to {skew * 1e6:.1f} us")
-    if summary["ticks"] != 3000 or summary["frames"]["torque_commands"] != 9000:
-        return fail(f"ticks {summary['ticks']}, torque commands {summary['frames']['torque_commands']}")
+    stop = summary.get("stop") or {}
+    if summary["ticks"] <= 3000 or summary["frames"]["torque_commands"] != 3 * summary["ticks"] \
+            or stop.get("kind") != "controlled":
+        return fail(f"ticks {summary['ticks']}, torque commands {summary['frames']['torque_commands']}, "
+                    f"stop {stop}")
     if max(summary["max_bound_violation"]) > 0.03 * 0.3:
         return fail(f"bounds not kept: violation {summary['max_bound_violation']}")
     if summary["time_to_converge_s"] is None or summary["time_to_converge_s"] > 3.0:

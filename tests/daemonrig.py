@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
+
+import tomli_w
 
 from omr_rt.canbus import cansimple as cs
 from omr_rt.logs.reader import McapLog
@@ -16,21 +20,27 @@ BASE = (ROOT / "config" / "omr.toml").read_text()
 
 # Limits for tests that are not about them: a loaded 2-core CI machine stalls processes for
 # tens of milliseconds, which the defaults would rightly call a fault.
-TOLERANT = {"daemon": "max_encoder_age_s = 0.2\nheartbeat_timeout_s = 1.0\n",
-            "firmware_sim": "watchdog_timeout_s = 0.5\n"}
+TOLERANT = {"daemon": {"max_encoder_age_s": 0.2, "heartbeat_timeout_s": 1.0},
+            "firmware_sim": {"watchdog_timeout_s": 0.5}}
+
+
+def _merge(into: dict, table: dict) -> dict:
+    for key, value in table.items():
+        if isinstance(value, dict) and isinstance(into.get(key), dict):
+            _merge(into[key], value)
+        else:
+            into[key] = value
+    return into
 
 
 def write_config(tmp_path, extra: str = "", name="test.toml", base: bool = True, tolerant: bool = True) -> Path:
-    """The default config with extra TOML tables appended (a table may appear once);
-    base=False: only ``extra`` (built-in defaults for the rest); tolerant: TOLERANT
-    for the tables ``extra`` does not give."""
+    """config/omr.toml (or, with base=False, the built-in defaults) with the TOML ``extra``
+    merged in key by key; tolerant: TOLERANT's limits under it."""
     path = tmp_path / name
-    text = (BASE + "\n" if base else "") + extra
+    data = tomllib.loads(BASE) if base else {}
     if tolerant:
-        for table, keys in TOLERANT.items():
-            if f"[{table}]" not in extra:
-                text += f"\n[{table}]\n{keys}"
-    path.write_text(text)
+        _merge(data, copy.deepcopy(TOLERANT))
+    path.write_text(tomli_w.dumps(_merge(data, tomllib.loads(extra))))
     return path
 
 

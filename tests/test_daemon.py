@@ -31,7 +31,12 @@ def test_lockstep_matches_the_offline_simulator(tmp_path, channel):
     code, summary, err = finish(start_daemon(channel, cfg_path, "--lockstep", "--duration", 6, log=log))
     sim_summary = sim.stop()
     assert code == 0, err
-    assert summary["ticks"] == 6000 and summary["exit_reason"] == "stopped: reference finished"
+    assert summary["exit_reason"] == "stopped: reference finished"
+    # 6 s of the daisy, then the controlled stop: the reference decelerates to rest from 6.0 s
+    assert summary["stop"]["kind"] == "controlled" and summary["stop"]["unsent"] == []
+    states = [m["t"] for _, _, m in McapLog(log).messages(topics=["/omr/state"])]
+    assert sum(t < 6.0 - 1e-9 for t in states) == 6000 and len(states) == summary["ticks"]
+    assert 0 < summary["stop"]["duration_s"] == pytest.approx(states[-1] - 6.0, abs=1e-6)
     offline = summarize(simulate(config_mod.load_file(cfg_path),
                                  setup_from(config_mod.load_file(cfg_path), "bv", duration=6.0 - 0.001)))
     # the same qualitative results; float32 on the wire makes the numbers differ a little
@@ -202,4 +207,4 @@ def test_log_rotation_by_size(tmp_path, channel):
         reader = McapLog(f)
         states += sum(1 for _ in reader.messages(topics=["/omr/state"]))
         assert reader.finished and "omr_rt.config" in reader.metadata  # each file stands alone
-    assert states == summary["ticks"] == 3000
+    assert states == summary["ticks"] > 3000  # 3 s, then the controlled stop

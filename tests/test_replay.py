@@ -48,26 +48,27 @@ def test_report_has_the_keys_and_values_of_run_json(lockstep_log):
                 "exit_code", "mode", "state"):
         assert replayed[key] == run_summary[key], key
     assert replayed["frames"] == run_summary["frames"]
-    assert replayed["ticks"] == 3000 and replayed["finished"] is True
-    assert replayed["frames_by_id"]["tx"]["0x00E"] == 3001  # 3000 ticks + the zero at the stop
-    assert [e["event"] for e in replayed["events"]] == ["starting", "arming", "running", "stopping"]
+    # 3 s of the daisy, then the controlled stop's ticks
+    assert replayed["ticks"] == run_summary["ticks"] > 3000 and replayed["finished"] is True
+    assert replayed["frames_by_id"]["tx"]["0x00E"] == run_summary["ticks"] + 1  # every tick + the zero at the end
+    assert [e["event"] for e in replayed["events"]] == ["starting", "arming", "running", "stopping", "stopped"]
 
 
 def test_rerun_with_the_same_config_reproduces_the_torques(lockstep_log):
-    log, _ = lockstep_log
+    log, summary = lockstep_log
     same = rerun(log)
-    assert same["steps"] == 3000
+    assert same["steps"] == summary["ticks"]
     assert same["max_abs_difference_nm"] <= 1e-5
 
 
 def test_rerun_with_a_changed_gain_differs(lockstep_log, tmp_path):
-    log, _ = lockstep_log
+    log, summary = lockstep_log
     new = write_config(tmp_path, "[controller]\nomega_n = [6.0, 6.0, 6.0]\nxi = [0.85, 0.85, 0.85]\n"
                        "lower_bounds = [-0.2, -0.2, -0.35]\nupper_bounds = [0.25, 0.25, 0.3]\n", base=False)
     changed = rerun(log, config_mod.load_file(new))
     assert changed["max_abs_difference_nm"] > 0.01
     result = replay_cli(log, "--rerun", "--config", new)
-    assert result.returncode == 0 and "re-ran 3000 control steps" in result.stdout
+    assert result.returncode == 0 and f"re-ran {summary['ticks']} control steps" in result.stdout
 
 
 @pytest.mark.parametrize("fraction", [0.05, 0.33, 0.5, 0.77, 0.999])
@@ -86,7 +87,7 @@ def test_truncated_log_reports_what_it_recovered(lockstep_log, tmp_path, fractio
     assert 0 < summary["recovered_messages"] <= full["recovered_messages"]
     if fraction < 0.9:  # cut inside the data: whole chunks lost
         assert summary["recovered_messages"] < full["recovered_messages"]
-        assert summary["ticks"] < 3000
+        assert summary["ticks"] < full["ticks"]
 
 
 def test_not_an_mcap_file_is_one_clear_line(tmp_path):
@@ -202,6 +203,6 @@ def test_a_second_pass_over_one_mcaplog_is_refused_not_empty(lockstep_log):
     from omr_rt.logs.reader import McapLog
 
     log = McapLog(lockstep_log[0])
-    assert sum(1 for _ in log.messages(topics=["/omr/timing"])) == 3000
+    assert sum(1 for _ in log.messages(topics=["/omr/timing"])) == lockstep_log[1]["ticks"]
     with pytest.raises(LogError, match="read once already"):
         next(log.messages())

@@ -94,8 +94,9 @@ def test_full_disk(tmp_path, channel, policy):
         assert summary["ticks"] + summary["skipped_ticks"] >= 3990 and summary["ticks"] > 3500, \
             (summary["ticks"], summary["skipped_ticks"])
     else:
-        assert summary["exit_reason"] == "stopped: logging failed"
-        assert summary["ticks"] < 0.001 * (summary["log_failed_at_s"] * 1e3 + 200) * 1e3
+        assert summary["exit_reason"] == "stopped: logging failed" and summary["stop"]["kind"] == "controlled"
+        # the stop began within 0.2 s of the failure, and took its deceleration's time
+        assert summary["ticks"] < (summary["log_failed_at_s"] + 0.2 + summary["stop"]["duration_s"]) * 1e3
 
 
 def test_the_logger_runs_as_an_idle_job_off_the_loops_cpu(tmp_path):

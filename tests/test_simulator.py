@@ -78,7 +78,7 @@ def test_cli_json_log_and_plot(tmp_path):
         metadata = list(reader.iter_metadata())
     assert len(states) == 2001
     assert states[0]["t"] == 0.0 and states[-1]["t"] == pytest.approx(2.0)
-    assert set(states[5]) == {"t", "q", "qdot", "q_d", "qdot_d", "tau", "tau_ct", "tau_lv", "f", "a"}
+    assert set(states[5]) == {"t", "q", "qdot", "q_d", "qdot_d", "qddot_d", "tau", "tau_ct", "tau_lv", "f", "a"}
     assert max(abs(v) for v in states[-1]["qdot"]) <= 0.3 * 1.03
     assert metadata[0].name == "omr_rt.config"
     assert summary_rec.statistics.chunk_count >= 2  # a chunk per second of log time

@@ -5,6 +5,7 @@ import shutil
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -51,26 +52,62 @@ def test_notifier_path_and_abstract_and_absent(tmp_path):
     sock.close(), abstract.close()
 
 
-def test_daemon_speaks_the_notify_protocol(tmp_path, channel):
+def notify_run(tmp_path, channel, *sim_faults, duration=3):
+    """A daemon under a (fake) systemd: its notify messages with their arrival times [s]."""
     notify = listen(tmp_path / "notify")
     cfg = write_config(tmp_path)
-    sim = ProcessSim(channel, cfg)
+    sim = ProcessSim(channel, cfg, extra=[a for f in sim_faults for a in ("--fault", f)])
     env = dict(os.environ, NOTIFY_SOCKET=str(tmp_path / "notify"), WATCHDOG_USEC="200000")
-    daemon = start_daemon(channel, cfg, "--duration", 3, log=tmp_path / "n.mcap", env=env)
-    messages = []
-    while daemon.poll() is None:
-        messages += collect(notify)
+    daemon = start_daemon(channel, cfg, "--duration", duration, log=tmp_path / "n.mcap", env=env)
+    messages = []  # (arrival time, text): read one at a time as they come
+    notify.settimeout(0.01)
+    while True:
+        try:
+            messages.append((time.monotonic(), notify.recv(4096).decode()))
+        except (socket.timeout, BlockingIOError):
+            if daemon.poll() is not None:
+                break
     code, summary, err = finish(daemon)
-    messages += collect(notify)
+    messages += [(time.monotonic(), m) for m in collect(notify)]
     sim.stop()
     notify.close()
     assert code == 0, err
-    ready = [i for i, m in enumerate(messages) if m.startswith("READY=1")]
+    return messages, summary
+
+
+def watchdog_gaps(messages, start="READY=1"):
+    """Seconds between consecutive WATCHDOG=1 from the first message starting with ``start`` to
+    STOPPING=1 (the first ping counted from that message)."""
+    begin = next(t for t, m in messages if m.startswith(start))
+    stopping = next(t for t, m in messages if m.startswith("STOPPING=1"))
+    pings = [begin] + [t for t, m in messages if m == "WATCHDOG=1" and begin < t < stopping] + [stopping]
+    return [b - a for a, b in zip(pings, pings[1:])]
+
+
+def test_daemon_speaks_the_notify_protocol(tmp_path, channel):
+    messages, summary = notify_run(tmp_path, channel)
+    texts = [m for _, m in messages]
+    ready = [i for i, m in enumerate(texts) if m.startswith("READY=1")]
     assert len(ready) == 1
-    assert any(m.startswith("STATUS=ARMING") for m in messages[: ready[0]])
-    watchdogs = [m for m in messages[ready[0]:] if m == "WATCHDOG=1"]
-    assert 20 <= len(watchdogs) <= 32  # every 0.1 s (half of WatchdogSec) for 3 s
-    assert messages[-1].startswith("STOPPING=1")
+    assert any(m.startswith("STATUS=ARMING") for m in texts[: ready[0]])
+    assert any(m.startswith("STATUS=STOPPING: reference finished") for m in texts[ready[0]:])
+    assert texts[-1].startswith("STOPPING=1")
+    # WatchdogSec=0.2 s: a ping every 0.1 s; the test collects every 0.2 s at most, and this shared VM
+    # stalls for tens of ms, so a gap may read up to 0.2 + 0.06 s
+    gaps = watchdog_gaps(messages)
+    assert max(gaps) < 0.26 and 0.8 * sum(gaps) / 0.1 <= len(gaps) <= 1.2 * sum(gaps) / 0.1 + 1, gaps
+
+
+def test_the_watchdog_is_fed_while_waiting_for_fresh_estimates(tmp_path, channel):
+    """Encoder estimates lost for the first 1.5 s: the daemon arms, waits for fresh data (READY comes
+    once it controls) and keeps pinging systemd's watchdog all along, then runs."""
+    messages, summary = notify_run(tmp_path, channel, "drop:for=1.5", duration=2)
+    arming = next(t for t, m in messages if m.startswith("STATUS=ARMING"))
+    ready = next(t for t, m in messages if m.startswith("READY=1"))
+    assert ready - arming > 0.8  # it did wait for the estimates
+    gaps = watchdog_gaps(messages, start="STATUS=ARMING")
+    assert max(gaps) < 0.26, gaps
+    assert summary["exit_reason"] == "stopped: reference finished" and summary["ticks"] > 1500
 
 
 def test_unit_file_has_the_required_settings():

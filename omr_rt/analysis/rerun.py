@@ -3,10 +3,12 @@
 For every control step of the log, the frames received before it update the
 axes exactly as in the daemon (the same hardware component, on the same
 clock: :class:`~omr_rt.analysis.replay.LogFeed`), then the same
-:class:`~omr_rt.control.step.ControlStep` runs, and its torques are compared
-with the three Set_Input_Torque frames that were sent. The log's own config
-gives a difference of zero up to float32 rounding; another config shows what
-it would have commanded on the same data.
+:class:`~omr_rt.control.step.ControlStep` runs on the reference the daemon
+followed (q_d, qdot_d, qddot_d from the log: a controlled stop or a command
+shaped it online), and its torques are compared with the three
+Set_Input_Torque frames that were sent. The log's own config gives a
+difference of zero up to float32 rounding; another config shows what it
+would have commanded on the same data.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from ..control.controllers import make_controller
 from ..control.estimation import WheelOdometry
 from ..control.model import RobotModel
 from ..control.step import ControlStep
-from ..control.trajectories import Hold, make_trajectory
+from ..control.trajectories import Hold, Reference, make_trajectory
 from ..errors import LogError
 from ..logs.layout import RX_TOPIC, STATE_TOPIC, TX_TOPIC
 from ..logs.reader import McapLog
@@ -52,7 +54,11 @@ def rerun(path, config: config_mod.Config | None = None) -> dict:
                 sent.append((msg["id"] >> 5, cs.TORQUE_LAYOUT.unpack_from(bytes(msg["data"]))[0]))
         elif topic == STATE_TOPIC:
             angles, speeds = feed.hw.wheel_state()
-            result = step(msg["t"], angles, speeds, reference.sample(msg["t"]))
+            if "qddot_d" in msg:
+                ref = Reference(tuple(msg["q_d"]), tuple(msg["qdot_d"]), tuple(msg["qddot_d"]))
+            else:  # a log from before the reference was logged whole
+                ref = reference.sample(msg["t"])
+            result = step(msg["t"], angles, speeds, ref)
             recorded = dict(sent[-3:])
             for i, node in enumerate(feed.hw.node_ids):
                 # as it went on the wire: float32 motor torque

@@ -54,7 +54,7 @@ def simulate(config: Config, setup: SimulationSetup) -> RunRecord:
         t = k * dt
         ref = trajectory.sample(t)
         out = controller.update(q, qdot, ref)
-        add(t, q=q, qdot=qdot, q_d=ref.q, qdot_d=ref.qdot, tau=out.tau,
+        add(t, q=q, qdot=qdot, q_d=ref.q, qdot_d=ref.qdot, qddot_d=ref.qddot, tau=out.tau,
             tau_ct=out.tau_ct, tau_lv=out.tau_lv, f=out.f, a=out.a)
         if k < n:
             q, qdot = step(plant, q, qdot, out.tau, dt)

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from ..canbus.budget import MAX_LOAD, Budget, Flow, bus_budget
 from ..errors import ConfigError
-from .schema import (AT_END, AXES, CONTROLLER_KINDS, INTEGRATOR_NAMES, ON_LOG_FAILURE, TORQUE_FRAME_BYTES,
-                     TRAJECTORY_NAMES, Config)
+from .schema import (AT_END, AXES, CONTROLLER_KINDS, FRAMES, INTEGRATOR_NAMES, ON_LOG_FAILURE, ON_START,
+                     TORQUE_FRAME_BYTES, TRAJECTORY_NAMES, Config)
 
 
 def _one_of(where: str, value, choices) -> None:
@@ -75,6 +75,7 @@ def check_trajectory(config: Config) -> None:
     _one_of("[trajectory] name", t.name, TRAJECTORY_NAMES)
     _positive("[trajectory]", t, ("duration_s",))
     _one_of("[trajectory] at_end", t.at_end, AT_END)
+    _one_of("[trajectory] frame", t.frame, FRAMES)
     for key in ("daisy", "circle", "figure_eight"):
         _positive(f"[trajectory.{key}]", getattr(t, key), ("period_s",))
 
@@ -129,6 +130,14 @@ def check_daemon(config: Config) -> None:
         raise ConfigError(f"[daemon] timer_slack_ns must be >= 1, got {d.timer_slack_ns}")
     if d.max_encoder_age_s < 1.0 / d.rate_hz:
         raise ConfigError("[daemon] max_encoder_age_s must be at least one period")
+    _one_of("[daemon] on_start", d.on_start, ON_START)
+    _positive_per_axis("[daemon] stop_deceleration", d.stop_deceleration)
+    _positive_per_axis("[daemon] stop_jerk", d.stop_jerk)
+    _positive_per_axis("[daemon] rest_velocity", d.rest_velocity)
+    _positive("[daemon]", d, ("stop_timeout_s", "max_send_failure_s"))
+    _non_negative("[daemon]", d, ("send_retries", "safe_stop_retry_s"))
+    if d.send_retries > 10:
+        raise ConfigError(f"[daemon] send_retries must be at most 10 (a tick has to end), got {d.send_retries}")
 
 
 def check_logging(config: Config) -> None:

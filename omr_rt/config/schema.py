@@ -18,6 +18,8 @@ from ..control.trajectories import NAMES as TRAJECTORY_NAMES
 CONTROLLER_KINDS = ("bv", "ct")
 INTEGRATOR_NAMES = tuple(INTEGRATORS)
 AT_END = ("hold", "stop")  # what the daemon does after [trajectory] duration_s
+FRAMES = ("start", "world")  # where a trajectory is placed
+ON_START = ("hold", "trajectory")
 ON_LOG_FAILURE = ("continue", "stop")
 TORQUE_FRAME_BYTES = (4, 8)
 
@@ -116,6 +118,9 @@ class TrajectoryConfig:
     name: str = "daisy"
     duration_s: float = 25.0
     at_end: str = "hold"  # AT_END: what the daemon does after duration_s
+    # FRAMES: "start" places the reference at the pose where the daemon armed (the origin of its
+    # odometry frame), "world" takes its coordinates as they are in the odometry frame
+    frame: str = "start"
     daisy: DaisyConfig = field(default_factory=DaisyConfig)
     circle: CircleConfig = field(default_factory=CircleConfig)
     figure_eight: FigureEightConfig = field(default_factory=FigureEightConfig)
@@ -214,6 +219,22 @@ class DaemonConfig:
     spin_s: float = 0.0  # sleep to this long before each deadline, then spin (handling frames as they arrive)
     freeze_gc: bool = True  # no garbage collection inside the running loop
     status_interval_s: float = 5.0  # systemd STATUS= updates
+    # what an armed daemon does (ON_START): "hold" the pose where it armed until told otherwise, or
+    # run the configured "trajectory"; `omr-rt run --trajectory NAME` runs NAME whatever this says
+    on_start: str = "hold"
+    # a controlled stop (SIGTERM/SIGINT, the end of the reference, a logging failure): the reference
+    # decelerates to rest within these limits [m/s^2, m/s^2, rad/s^2] and [m/s^3, m/s^3, rad/s^3];
+    # zero torque and IDLE follow once every |qdot| is below rest_velocity, or after stop_timeout_s
+    stop_deceleration: Vec3 = (0.5, 0.5, 1.0)
+    stop_jerk: Vec3 = (5.0, 5.0, 10.0)
+    rest_velocity: Vec3 = (0.01, 0.01, 0.02)
+    stop_timeout_s: float = 3.0
+    # transient send errors (SocketCAN's "No buffer space available") are retried within the tick;
+    # sends failing for longer than max_send_failure_s are a FAULT
+    send_retries: int = 2
+    max_send_failure_s: float = 0.02
+    safe_stop_retry_s: float = 1.0  # the stop's own frames are retried this long
+    estop_on_fault: bool = False  # an immediate stop also sends Estop to every board
 
 
 @dataclass(frozen=True)

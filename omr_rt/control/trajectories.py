@@ -115,6 +115,24 @@ class Hold:
         return Reference(self.inner.sample(self.t_end).q, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
 
 
+@dataclass(frozen=True)
+class Placed:
+    """``inner`` placed at ``origin`` (a pose [m, m, rad]): its positions rotated by the origin's
+    heading and shifted to it, its velocities and accelerations rotated. A trajectory written from
+    the origin runs from wherever ``origin`` is (``[trajectory] frame = "start"``)."""
+
+    inner: object
+    origin: Vec3
+
+    def sample(self, t: float) -> Reference:
+        r = self.inner.sample(t)
+        ox, oy, heading = self.origin
+        c, s = math.cos(heading), math.sin(heading)
+        (x, y, phi), (vx, vy, w), (ax, ay, alpha) = r.q, r.qdot, r.qddot
+        return Reference((ox + c * x - s * y, oy + s * x + c * y, heading + phi),
+                         (c * vx - s * vy, s * vx + c * vy, w), (c * ax - s * ay, s * ax + c * ay, alpha))
+
+
 NAMES = ("daisy", "circle", "figure_eight", "constant")
 
 

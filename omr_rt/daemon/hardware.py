@@ -25,10 +25,8 @@ logging; they allocate only the frame records. On a bus with ``recv_records`` an
 
 from __future__ import annotations
 
-import collections
 import math
 import time
-from dataclasses import dataclass, field
 
 import can
 
@@ -36,9 +34,9 @@ from ..canbus import cansimple as cs
 from ..canbus.frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_RTR, from_message, to_message
 from ..config import CanConfig, Config
 from ..errors import BusError, ProtocolError
+from .feedback import AxisFeedback, fits
 
 RX, TX = 0, 1
-INCONSISTENT_KEPT = 256  # times of rejected estimates kept per axis
 _FOREIGN = FLAG_ERROR | FLAG_RTR | FLAG_EXTENDED
 _TWO_PI = cs.TWO_PI
 
@@ -46,47 +44,16 @@ _ENCODER, _HEARTBEAT, _TORQUE = cs.EncoderEstimates.CMD, cs.Heartbeat.CMD, cs.Se
 _ENCODER_LAYOUT, _TORQUE_LAYOUT = cs.ENCODER_LAYOUT, cs.TORQUE_LAYOUT
 
 
-@dataclass
-class AxisFeedback:
-    """What the host knows of one axis. Times are time.monotonic() [s]."""
-
-    node_id: int
-    wheel_angle_rad: float = 0.0
-    wheel_speed_rad_s: float = 0.0
-    encoder_time: float = -math.inf
-    encoder_count: int = 0  # estimates accepted so far
-    axis_state: int = cs.AxisState.UNDEFINED
-    axis_error: int = 0
-    heartbeat_time: float = -math.inf
-    # the estimate checks: last accepted and last received (pos [rev], vel [rev/s], time)
-    accepted: tuple | None = None
-    received: tuple | None = None
-    inconsistent: int = 0
-    inconsistent_times: collections.deque = field(default_factory=lambda: collections.deque(maxlen=INCONSISTENT_KEPT))
-
-    def inconsistent_burst(self, count: int, window_s: float, now: float) -> bool:
-        """More than ``count`` estimates rejected as not fitting the motion within the last
-        ``window_s`` (``count`` < :data:`INCONSISTENT_KEPT`). Real-time safe: O(1)."""
-        times = self.inconsistent_times
-        return len(times) > count and now - times[-1 - count] < window_s
-
-
-def _fits(previous, pos: float, vel: float, now: float, min_dt: float) -> bool:
-    """Could the axis have moved from ``previous`` (pos, vel, time) to ``pos``? rev at the motor.
-
-    A bound, not a prediction: receive times only bound the time between two
-    estimates from above (estimates queued behind a stall arrive together), so
-    the position may move at most what the speeds allow in that time, never
-    less than one board period, with 25 % and 5 mrev to spare."""
-    p0, v0, t0 = previous
-    dt = max(now - t0, min_dt)
-    return abs(pos - p0) <= 0.005 + 0.625 * (abs(v0) + abs(vel)) * dt
+def _record(node_id: int, message) -> tuple:
+    """The frame record of a CANSimple message to ``node_id``."""
+    frame_id, data = cs.encode(node_id, message)
+    return (frame_id, 0, len(data), data)
 
 
 class OdriveAxes:
     def __init__(self, bus: can.BusABC, cfg: CanConfig, tap=None, clock=time.monotonic,
                  max_wheel_speed_rad_s: float = math.inf, encoder_period_s: float = 0.001,
-                 judge_at_bus_time: bool = True):
+                 judge_at_bus_time: bool = True, send_retries: int = 2):
         self.bus = bus
         self.max_speed_rev_s = max_wheel_speed_rad_s * cfg.gear_ratio / (2 * math.pi)
         self.encoder_period_s = encoder_period_s
@@ -99,7 +66,10 @@ class OdriveAxes:
         self.clock = clock
         self.judge_at_bus_time = judge_at_bus_time
         self.rx = self.tx = self.invalid = self.foreign = self.inconsistent = 0
-        self.send_errors = 0
+        self.send_errors = 0  # failed send attempts
+        self.send_retries = send_retries
+        self.send_failing_since: float | None = None
+        self.last_send_error = ""
         pad = b"\0" * (cfg.torque_frame_bytes - 4)
         self._torque_pad = pad
         self._torque_ids = tuple(cs.arbitration_id(n, _TORQUE) for n in self.node_ids)
@@ -115,7 +85,7 @@ class OdriveAxes:
         period = 1.0 / config.daemon.rate_hz
         return cls(bus, config.can, tap=tap, clock=clock, max_wheel_speed_rad_s=config.daemon.max_wheel_speed_rad_s,
                    encoder_period_s=min(period, config.boards.encoder_period_s or 1.0),
-                   judge_at_bus_time=not lockstep)
+                   judge_at_bus_time=not lockstep, send_retries=config.daemon.send_retries)
 
     @property
     def uses_records(self) -> bool:
@@ -124,11 +94,12 @@ class OdriveAxes:
 
     # -- frames -------------------------------------------------------------------
 
-    def _send(self, frame_id: int, data: bytes = b"", rtr: bool = False) -> None:
-        self._send_frames([(frame_id, FLAG_RTR if rtr else 0, 8 if rtr else len(data), data)])
-
     def send_message(self, node_id: int, message) -> None:
-        self._send(*cs.encode(node_id, message))
+        self._send_frames([_record(node_id, message)])
+
+    def _request(self, cmd: int) -> None:
+        """An RTR request for ``cmd`` to every node."""
+        self._send_frames([(cs.arbitration_id(n, cmd), FLAG_RTR, 8, b"") for n in self.node_ids])
 
     def handle(self, msg: can.Message, now: float) -> None:
         """One received python-can message (``now``: receive time [s]). Bad input is counted, never raised."""
@@ -162,8 +133,8 @@ class OdriveAxes:
             at = stamp if self.judge_at_bus_time and stamp > 0 else now
             previous, axis.received = axis.received, (pos, vel, at)
             accepted = axis.accepted
-            if accepted is not None and not _fits(accepted, pos, vel, at, self.encoder_period_s) \
-                    and (previous is None or not _fits(previous, pos, vel, at, self.encoder_period_s)):
+            if accepted is not None and not fits(accepted, pos, vel, at, self.encoder_period_s) \
+                    and (previous is None or not fits(previous, pos, vel, at, self.encoder_period_s)):
                 axis.inconsistent += 1
                 axis.inconsistent_times.append(now)
                 self.inconsistent += 1
@@ -220,27 +191,50 @@ class OdriveAxes:
         return ((a.wheel_angle_rad, b.wheel_angle_rad, c.wheel_angle_rad),
                 (a.wheel_speed_rad_s, b.wheel_speed_rad_s, c.wheel_speed_rad_s))
 
-    def write(self, wheel_torques) -> None:
-        """Send one Set_Input_Torque per axis (wheel torques [N m], already limited)."""
+    def write(self, wheel_torques) -> bool:
+        """Send one Set_Input_Torque per axis (wheel torques [N m], already limited).
+
+        A failed send is retried at once, at most ``send_retries`` times (a full TX queue
+        drains in microseconds); True when every frame went out. While sends fail,
+        ``send_failing_since`` says since when (time.monotonic()). Real-time path."""
         gear, pad, pack = self.cfg.gear_ratio, self._torque_pad, _TORQUE_LAYOUT.pack
         size = 4 + len(pad)
-        self._send_frames([(frame_id, 0, size, pack(torque / gear) + pad)
-                           for frame_id, torque in zip(self._torque_ids, wheel_torques)])
+        records = [(frame_id, 0, size, pack(torque / gear) + pad)
+                   for frame_id, torque in zip(self._torque_ids, wheel_torques)]
+        for _ in range(self.send_retries + 1):
+            records = self._send_some(records)
+            if not records:
+                self.send_failing_since = None
+                return True
+        if self.send_failing_since is None:
+            self.send_failing_since = time.monotonic()
+        return False
 
-    def _send_frames(self, records) -> None:
-        """Send ``(arbitration_id, flags, dlc, data)`` records in order and tap them."""
+    def _send_some(self, records) -> list:
+        """Send ``(arbitration_id, flags, dlc, data)`` records in order until one fails; tap those
+        sent and return those not sent. A failure is counted, never raised."""
+        sent, stamp = 0, None
         try:
             if self._send_records is not None:
-                stamp = self._send_records(records)
+                stamp = self._send_records(records)  # all or none
+                sent = len(records)
             else:
+                send = self.bus.send
                 for arbitration_id, flags, dlc, data in records:
-                    self.bus.send(to_message((0.0, arbitration_id, flags, dlc, data), is_rx=False))
-                stamp = time.time()
+                    send(to_message((0.0, arbitration_id, flags, dlc, data), is_rx=False))
+                    sent += 1
         except can.CanError as exc:
             self.send_errors += 1
-            raise BusError(f"CAN send failed: {exc}") from exc
-        self.tx += len(records)
-        self.tap(TX, records, stamp)
+            self.last_send_error = str(exc)
+        if sent:
+            self.tx += sent
+            self.tap(TX, records[:sent], stamp if stamp is not None else time.time())
+        return records[sent:]
+
+    def _send_frames(self, records) -> None:
+        """Send records or raise BusError (the lifecycle's frames, outside the control ticks)."""
+        if self._send_some(records):
+            raise BusError(f"CAN send failed: {self.last_send_error}")
 
     # -- health ------------------------------------------------------------------------
 
@@ -264,15 +258,18 @@ class OdriveAxes:
     def encoders_fresh(self, now: float, max_age_s: float) -> bool:
         return all(now - a.encoder_time < max_age_s for a in self.feedback)
 
+    def send_failing_for(self) -> float:
+        """How long sends have been failing [s]; 0 while they go out. Real-time safe."""
+        since = self.send_failing_since
+        return 0.0 if since is None else time.monotonic() - since
+
     # -- lifecycle -------------------------------------------------------------------
 
     def request_heartbeats(self) -> None:
-        for n in self.node_ids:
-            self._send(cs.arbitration_id(n, _HEARTBEAT), rtr=True)
+        self._request(_HEARTBEAT)
 
     def request_encoders(self) -> None:
-        for n in self.node_ids:
-            self._send(cs.arbitration_id(n, _ENCODER), rtr=True)
+        self._request(_ENCODER)
 
     def activate(self) -> None:
         for n in self.node_ids:
@@ -280,21 +277,28 @@ class OdriveAxes:
             self.send_message(n, cs.SetControllerMode(cs.ControlMode.TORQUE_CONTROL, cs.InputMode.PASSTHROUGH))
             self.send_message(n, cs.SetAxisState(cs.AxisState.CLOSED_LOOP_CONTROL))
 
-    def deactivate(self) -> None:
-        """Zero torque on every axis, then IDLE. Tries every frame even if some fail."""
-        failures = []
-        for frame_id in self._torque_ids:
-            try:
-                self._send(frame_id, _TORQUE_LAYOUT.pack(0.0) + self._torque_pad)
-            except BusError as exc:
-                failures.append(exc)
-        for n in self.node_ids:
-            try:
-                self.send_message(n, cs.SetAxisState(cs.AxisState.IDLE))
-            except BusError as exc:
-                failures.append(exc)
-        if failures:
-            raise failures[0]
+    def safe_stop(self, retry_s: float, estop: bool = False, sleep=time.sleep) -> list[int]:
+        """Zero torque on every axis, then IDLE (then Estop, if asked): every frame is tried even
+        when some fail, and an axis's pair is sent again until both went out in one round or
+        ``retry_s`` has passed, so a bus that comes back within it still gets them. Returns the
+        nodes not confirmed stopped. Not for the control ticks: it may sleep."""
+        zero = _TORQUE_LAYOUT.pack(0.0) + self._torque_pad
+        torque = {n: (frame_id, 0, len(zero), zero) for n, frame_id in zip(self.node_ids, self._torque_ids)}
+        idle = {n: _record(n, cs.SetAxisState(cs.AxisState.IDLE)) for n in self.node_ids}
+        deadline = time.monotonic() + retry_s
+        pending = list(self.node_ids)
+        while True:
+            torque_sent = [not self._send_some([torque[n]]) for n in pending]
+            idle_sent = [not self._send_some([idle[n]]) for n in pending]
+            pending = [n for n, a, b in zip(pending, torque_sent, idle_sent) if not (a and b)]
+            if not pending or time.monotonic() >= deadline:
+                break
+            sleep(0.002)
+        if estop:
+            stops = [_record(n, cs.Estop()) for n in self.node_ids]
+            while (stops := [r for r in stops if self._send_some([r])]) and time.monotonic() < deadline:
+                sleep(0.002)
+        return pending
 
     @property
     def frames_dropped(self) -> int:

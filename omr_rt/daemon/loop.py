@@ -38,15 +38,16 @@ class Phase:
 
 class Loop:
     def __init__(self, read: Callable[[], float], housekeeping: Callable[[float], None],
-                 stop_requested: Callable[[], bool], monotonic: Callable[[], float] = time.monotonic):
+                 monotonic: Callable[[], float] = time.monotonic):
         self.read = read
         self.housekeeping = housekeeping
-        self.stop_requested = stop_requested
         self.monotonic = monotonic
 
-    def run(self, phase: Phase, clock) -> bool:
-        """Run ``phase`` on ``clock`` until it is over (True) or a stop is requested (False)."""
-        read, monotonic, housekeeping, stop = self.read, self.monotonic, self.housekeeping, self.stop_requested
+    def run(self, phase: Phase, clock, stop: Callable[[], bool]) -> bool:
+        """Run ``phase`` on ``clock`` until it is over (True) or ``stop()`` says to stop at once
+        (False); a phase with a stop of its own (the controlled stop) gets a ``stop`` that asks
+        only for the immediate one."""
+        read, monotonic, housekeeping = self.read, self.monotonic, self.housekeeping
         clock.start()
         tick = 0
         while True:

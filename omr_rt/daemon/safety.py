@@ -13,7 +13,9 @@ hardware component's feedback and raises
   that did not fit its motion (a second board with its node id, a corrupt link);
 - estimates lost: over about a second, more than ``max_encoder_loss`` of those
   due from the boards did not arrive (late ones make up for their tick; lost
-  ones do not). Sporadic loss rides through and is counted in ``stale_ticks``.
+  ones do not). Sporadic loss rides through and is counted in ``stale_ticks``;
+- CAN sends failing (after their retries) for longer than ``max_send_failure_s``:
+  a torque that does not reach the boards is no control.
 
 In lockstep, wall-clock ages mean nothing (simulated time stands still between
 ticks): the age checks are off and a missing estimate is the lockstep clock's
@@ -30,7 +32,8 @@ _CLOSED_LOOP = AxisState.CLOSED_LOOP_CONTROL
 
 class SafetyMonitor:
     def __init__(self, max_encoder_age_s: float, heartbeat_timeout_s: float, max_inconsistent_per_s: int,
-                 max_encoder_loss: float, period_s: float, estimates_per_tick: float, check_ages: bool = True):
+                 max_encoder_loss: float, period_s: float, estimates_per_tick: float, check_ages: bool = True,
+                 max_send_failure_s: float = 0.02):
         self.max_encoder_age_s = max_encoder_age_s
         self.heartbeat_timeout_s = heartbeat_timeout_s
         self.max_inconsistent_per_s = max_inconsistent_per_s
@@ -38,6 +41,7 @@ class SafetyMonitor:
         self.period_s = period_s
         self.estimates_per_tick = estimates_per_tick  # due from all boards together
         self.check_ages = check_ages
+        self.max_send_failure_s = max_send_failure_s
         self.stale_ticks = 0  # ticks where some axis had no new estimate
         self.loss = 0.0  # fraction of the estimates due that were lost, averaged over about a second
         self._seen: tuple[int, ...] | None = None  # encoder counts at the last check
@@ -48,10 +52,15 @@ class SafetyMonitor:
         period = 1.0 / d.rate_hz
         boards = config.boards.encoder_period_s or period
         return cls(d.max_encoder_age_s, d.heartbeat_timeout_s, d.max_inconsistent_per_s, d.max_encoder_loss,
-                   period, len(config.can.node_ids) * period / boards, check_ages=not lockstep)
+                   period, len(config.can.node_ids) * period / boards, check_ages=not lockstep,
+                   max_send_failure_s=d.max_send_failure_s)
 
-    def check(self, feedback, now: float) -> None:
-        """Raise ControlFault if any axis's data is unsafe to act on (see the module docstring)."""
+    def check(self, feedback, now: float, send_failing_s: float = 0.0, send_error: str = "") -> None:
+        """Raise ControlFault if any axis's data is unsafe to act on, or the commands do not reach
+        the boards (``send_failing_s``: how long sends have been failing) -- see the module docstring."""
+        if send_failing_s > self.max_send_failure_s:
+            raise ControlFault(f"CAN sends failing for {send_failing_s * 1e3:.0f} ms "
+                               f"(limit {self.max_send_failure_s * 1e3:.0f} ms): {send_error}")
         ages = self.check_ages
         for axis in feedback:
             if ages and now - axis.encoder_time > self.max_encoder_age_s:

@@ -6,7 +6,7 @@ here (after the mcap library's ``well_known.py`` and ``records.py``).
 Channels (message encoding ``json``, a ``jsonschema`` schema each; Foxglove
 and ``mcap cat --json`` decode them with no code of this project):
 
-  /omr/state    per control step: t, q, qdot, q_d, qdot_d, tau, tau_ct, tau_lv, f, a
+  /omr/state    per control step: t, q, qdot, q_d, qdot_d, qddot_d, tau, tau_ct, tau_lv, f, a
   /can/rx       every frame received, fields as ROS 2 can_msgs/msg/Frame plus the bus timestamp
   /can/tx       every frame sent
   /omr/timing   per tick: tick, wake_latency_us, compute_us, missed
@@ -109,8 +109,9 @@ def frame_record(message: dict) -> tuple:
             b"" if message["is_rtr"] else bytes(message["data"]))
 
 
-def state_message(t: float, q, qdot, q_d, qdot_d, tau, tau_ct, tau_lv, f, a) -> dict:
+def state_message(t: float, q, qdot, q_d, qdot_d, qddot_d, tau, tau_ct, tau_lv, f, a) -> dict:
     return {"t": t, "q": list(q), "qdot": list(qdot), "q_d": list(q_d), "qdot_d": list(qdot_d),
+            "qddot_d": list(qddot_d),
             "tau": list(tau), "tau_ct": list(tau_ct), "tau_lv": list(tau_lv), "f": list(f), "a": list(a)}
 
 
@@ -159,6 +160,7 @@ class StateRecord(NamedTuple):
     qdot: tuple
     q_d: tuple
     qdot_d: tuple
+    qddot_d: tuple
     tau: tuple
     tau_ct: tuple
     tau_lv: tuple
@@ -198,8 +200,8 @@ def frames_sent(frames: list, stamp: float) -> tuple:
     return (FRAMES_SENT, frames, stamp)
 
 
-def state_record(wall_ns: int, t: float, q, qdot, q_d, qdot_d, tau, tau_ct, tau_lv, f, a) -> tuple:
-    return (STATE, wall_ns, t, q, qdot, q_d, qdot_d, tau, tau_ct, tau_lv, f, a)
+def state_record(wall_ns: int, t: float, q, qdot, q_d, qdot_d, qddot_d, tau, tau_ct, tau_lv, f, a) -> tuple:
+    return (STATE, wall_ns, t, q, qdot, q_d, qdot_d, qddot_d, tau, tau_ct, tau_lv, f, a)
 
 
 def timing_record(wall_ns: int, tick: int, wake_latency_us: float, compute_us: float, missed: int) -> tuple:

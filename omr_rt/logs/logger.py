@@ -90,8 +90,8 @@ def write_records(writer: LogWriter, records) -> None:
             _add_frames(writer, TX_TOPIC, rec[1], rec[2])
         elif kind == STATE:
             s = layout.decode(rec)
-            writer.add(STATE_TOPIC, s.wall_ns, state_message(s.t, s.q, s.qdot, s.q_d, s.qdot_d, s.tau, s.tau_ct,
-                                                              s.tau_lv, s.f, s.a))
+            writer.add(STATE_TOPIC, s.wall_ns, state_message(s.t, s.q, s.qdot, s.q_d, s.qdot_d, s.qddot_d, s.tau,
+                                                              s.tau_ct, s.tau_lv, s.f, s.a))
         elif kind == TIMING:
             timing = layout.decode(rec)
             writer.add(TIMING_TOPIC, timing.wall_ns, {"tick": timing.tick, "wake_latency_us": timing.wake_latency_us,

@@ -26,6 +26,7 @@ OP_CHANNEL, OP_MESSAGE = 0x04, 0x05
 _RECORD_HEAD = struct.Struct("<BQ")  # opcode, length
 _MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 _U16, _U32 = struct.Struct("<H"), struct.Struct("<I")
+_ZERO = (0.0, 0.0, 0.0)
 
 
 def _chunk_bytes(chunk: Chunk) -> bytes:
@@ -129,7 +130,7 @@ def read_record(path: str | Path) -> tuple[RunRecord, McapLog]:
     log = McapLog(path)
     rec = RecordBuilder()
     for _, _, msg in log.messages(topics=[STATE_TOPIC]):
-        rec.add(msg["t"], **{name: msg[name] for name in STATE_FIELDS})
+        rec.add(msg["t"], **{name: msg.get(name, _ZERO) for name in STATE_FIELDS})  # older logs: no qddot_d
     if not len(rec):
         raise LogError(f"{path}: no {STATE_TOPIC} messages ({log.status()})")
     info = log.run_info

@@ -91,7 +91,7 @@ class LogWriter:
 
 def write_run_record(writer: LogWriter, rec: RunRecord, start_ns: int = 0) -> None:
     """Write a :class:`~omr_rt.metrics.record.RunRecord` to the state channel."""
-    arrays = [rec.q, rec.qdot, rec.q_d, rec.qdot_d, rec.tau, rec.tau_ct, rec.tau_lv, rec.f, rec.a]
+    arrays = [rec.q, rec.qdot, rec.q_d, rec.qdot_d, rec.qddot_d, rec.tau, rec.tau_ct, rec.tau_lv, rec.f, rec.a]
     lists = [a.tolist() for a in arrays]
     for k, t in enumerate(rec.t.tolist()):
         writer.add(STATE_TOPIC, start_ns + int(round(t * 1e9)), state_message(t, *(x[k] for x in lists)))

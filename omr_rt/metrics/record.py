@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-STATE_FIELDS = ("q", "qdot", "q_d", "qdot_d", "tau", "tau_ct", "tau_lv", "f", "a")
+STATE_FIELDS = ("q", "qdot", "q_d", "qdot_d", "qddot_d", "tau", "tau_ct", "tau_lv", "f", "a")
 
 
 @dataclass
@@ -27,6 +27,7 @@ class RunRecord:
     qdot: np.ndarray
     q_d: np.ndarray
     qdot_d: np.ndarray
+    qddot_d: np.ndarray
     tau: np.ndarray
     tau_ct: np.ndarray
     tau_lv: np.ndarray

@@ -25,7 +25,7 @@ class RunStats:
         self.compute = Histogram()
         self.ticks = self.deadline_misses = self.skipped_ticks = 0
         self.frames = {"rx": 0, "tx": 0, "invalid": 0, "dropped": 0, "torque_commands": 0, "foreign": 0,
-                       "inconsistent": 0}
+                       "inconsistent": 0, "send_errors": 0}
         self._block = array("d")  # SUMMARY_BLOCK rows of _FIELDS floats
 
     def add_timing(self, wake_latency_us: float, compute_us: float, missed: int) -> None:
