@@ -208,3 +208,26 @@ def test_log_rotation_by_size(tmp_path, channel):
         states += sum(1 for _ in reader.messages(topics=["/omr/state"]))
         assert reader.finished and "omr_rt.config" in reader.metadata  # each file stands alone
     assert states == summary["ticks"] > 3000  # 3 s, then the controlled stop
+
+
+def test_hold_on_start_holds_where_it_armed(tmp_path, channel):
+    """As systemd restarts the daemon after a crash: a run left the robot away from where it started;
+    a daemon started with on_start = "hold" holds that pose instead of driving to the daisy's start."""
+    run_cfg = write_config(tmp_path, name="run.toml")  # config/omr.toml: on_start = "trajectory"
+    hold_cfg = write_config(tmp_path, "[daemon]\non_start = \"hold\"\n", name="hold.toml")
+    sim = ProcessSim(channel, run_cfg)
+    first = start_daemon(channel, run_cfg, "--duration", 30, log=tmp_path / "first.mcap")
+    time.sleep(4.0)
+    first.send_signal(signal.SIGTERM)
+    assert finish(first)[0] == 0
+    moved = [m["q"] for _, _, m in McapLog(tmp_path / "first.mcap").messages(topics=["/omr/state"])][-1]
+    assert max(abs(v) for v in moved) > 0.1  # the plant started at the origin: this is where it is now
+    code, summary, err = finish(start_daemon(channel, hold_cfg, "--duration", 3, log=tmp_path / "hold.mcap"))
+    sim_summary = sim.stop()
+    assert code == 0 and summary["trajectory"] == "hold", err
+    states = [m for _, _, m in McapLog(tmp_path / "hold.mcap").messages(topics=["/omr/state"])]
+    assert all(m["q_d"] == [0.0, 0.0, 0.0] for m in states)  # the pose where it armed: its odometry's origin
+    after = [max(abs(v) for v in m["q"]) for m in states if m["t"] >= 2.0]
+    assert after and max(after) < 0.01
+    # the plant (the truth) is still where the first run left it
+    assert max(abs(a - b) for a, b in zip(sim_summary["pose"], moved)) < 0.01

@@ -110,6 +110,26 @@ def test_the_watchdog_is_fed_while_waiting_for_fresh_estimates(tmp_path, channel
     assert summary["exit_reason"] == "stopped: reference finished" and summary["ticks"] > 1500
 
 
+def unit_settings(text: str) -> dict[str, str]:
+    """The [Service] section's settings, as systemd reads them (the last assignment wins)."""
+    service = text.split("[Service]", 1)[1].split("\n[", 1)[0]
+    pairs = [line.split("=", 1) for line in service.splitlines() if "=" in line and not line.startswith("#")]
+    return {key.strip(): value.strip() for key, value in pairs}
+
+
+def test_a_fault_is_latched_and_a_crash_is_restarted():
+    """systemd's rule (systemd.service(5)): Restart=on-failure restarts on a non-zero exit code or
+    a signal, except the codes in RestartPreventExitStatus. Exit 3 is the daemon's FAULT."""
+    settings = unit_settings(UNIT.read_text())
+    assert settings["Restart"] == "on-failure"
+    prevented = settings["RestartPreventExitStatus"].split()
+    assert prevented == ["3"]
+    restarts = lambda code: code != 0 and str(code) not in prevented  # noqa: E731
+    assert not restarts(3) and restarts(1) and not restarts(0)
+    robot = config_mod.load_file(ROOT / "config" / "robot.toml")
+    assert robot.daemon.on_start == "hold"  # so that a restart after a crash drives nowhere
+
+
 def test_unit_file_has_the_required_settings():
     text = UNIT.read_text()
     for line in ("Type=notify", "Restart=on-failure", "WatchdogSec=", "User=omr-rt", "NoNewPrivileges=yes",
