@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-vcan bench soak clean venv vcan
+.PHONY: demo test test-vcan bench soak clean venv vcan tools
 
 $(STAMP): pyproject.toml
 	@$(PYTHON) -m venv --help >/dev/null 2>&1 && $(PYTHON) -c 'import ensurepip' 2>/dev/null || \
@@ -16,10 +16,14 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
+# programs the tests drive as a person would: tmux (the terminal tests)
+tools:
+	@command -v tmux >/dev/null 2>&1 || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq tmux)
+
 demo: $(STAMP)
 	$(BIN)/omr-rt demo
 
-test: $(STAMP)
+test: $(STAMP) tools
 	$(BIN)/python -m pytest -q -m "not slow"
 
 test-vcan: $(STAMP)
@@ -28,7 +32,7 @@ test-vcan: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python -m bench
 
-soak: $(STAMP)
+soak: $(STAMP) tools
 	$(BIN)/python -m pytest -q -m slow
 
 vcan:

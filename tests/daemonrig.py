@@ -35,11 +35,13 @@ def _merge(into: dict, table: dict) -> dict:
 
 def write_config(tmp_path, extra: str = "", name="test.toml", base: bool = True, tolerant: bool = True) -> Path:
     """config/omr.toml (or, with base=False, the built-in defaults) with the TOML ``extra``
-    merged in key by key; tolerant: TOLERANT's limits under it."""
+    merged in key by key; tolerant: TOLERANT's limits under it; the command socket in tmp_path."""
     path = tmp_path / name
     data = tomllib.loads(BASE) if base else {}
     if tolerant:
         _merge(data, copy.deepcopy(TOLERANT))
+    # a command socket of the test's own: daemons of tests side by side never meet
+    _merge(data, {"commands": {"socket": str(tmp_path / f"{path.stem}.sock")}})
     path.write_text(tomli_w.dumps(_merge(data, tomllib.loads(extra))))
     return path
 

@@ -8,10 +8,10 @@ From control time AT_S on, the control tick raises ZeroDivisionError, as a bug i
 import sys
 
 from omr_rt.cli.main import main
-from omr_rt.daemon import phases
+from omr_rt.daemon import running
 
 AT_S = float(sys.argv[1])
-_tick = phases.Running.tick
+_tick = running.Running.tick
 
 
 def tick(self, tick, t, now):
@@ -20,5 +20,5 @@ def tick(self, tick, t, now):
     return _tick(self, tick, t, now)
 
 
-phases.Running.tick = tick
+running.Running.tick = tick
 sys.exit(main(["run", *sys.argv[2:]]))

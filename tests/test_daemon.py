@@ -219,7 +219,8 @@ def test_hold_on_start_holds_where_it_armed(tmp_path, channel):
     first = start_daemon(channel, run_cfg, "--duration", 30, log=tmp_path / "first.mcap")
     time.sleep(4.0)
     first.send_signal(signal.SIGTERM)
-    assert finish(first)[0] == 0
+    first_code, first_summary, first_err = finish(first)
+    assert first_code == 0, (first_summary and first_summary["exit_reason"], first_err)
     moved = [m["q"] for _, _, m in McapLog(tmp_path / "first.mcap").messages(topics=["/omr/state"])][-1]
     assert max(abs(v) for v in moved) > 0.1  # the plant started at the origin: this is where it is now
     code, summary, err = finish(start_daemon(channel, hold_cfg, "--duration", 3, log=tmp_path / "hold.mcap"))

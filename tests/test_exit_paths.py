@@ -23,7 +23,9 @@ from simhost import ProcessSim
 def run_path(tmp_path, channel, action=None, extra="", args=(), sim_faults=(), cmd=None, wait_s=2.0):
     """Start the simulator, the recorder and the daemon; ``action(daemon)`` after ``wait_s``;
     returns (exit code, summary, stderr, the recorded frames, the log)."""
-    cfg = write_config(tmp_path, extra)
+    # entered by a shaped approach, as a robot would: a stop then comes to rest at once, not after the
+    # paper's initial error is made good (that takes about 3 s, which is [daemon] stop_timeout_s)
+    cfg = write_config(tmp_path, "[trajectory]\napproach = \"shaped\"\n" + extra)
     log = tmp_path / "run.mcap"
     sim = ProcessSim(channel, cfg, extra=[a for f in sim_faults for a in ("--fault", f)])
     recorder = BusRecorder(channel)
@@ -59,8 +61,7 @@ def test_signal_is_a_controlled_stop(tmp_path, channel, sig):
 
 
 def test_end_of_the_reference(tmp_path, channel):
-    code, summary, err, frames, _ = run_path(tmp_path, channel, extra="[trajectory]\nat_end = \"stop\"\n"
-                                             "duration_s = 2.0\n")
+    code, summary, err, frames, _ = run_path(tmp_path, channel, extra="at_end = \"stop\"\nduration_s = 2.0\n")
     assert code == 0, err
     assert summary["exit_reason"] == "stopped: reference finished" and summary["stop"]["kind"] == "controlled"
     assert stopped_safely(frames)

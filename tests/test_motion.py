@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from omr_rt.control.motion import Motion
-from omr_rt.control.shaper import ShapingLimits
-from omr_rt.control.trajectories import Circle, Daisy, Placed
+from omr_rt.control.shaper import Shaper, ShapingLimits
+from omr_rt.control.trajectories import Circle, Daisy, Placed, Reference
 
 DT = 1e-3
 LOWER, UPPER = (-0.1875, -0.1875, -0.3375), (0.2375, 0.2375, 0.2875)  # the paper's bounds shrunk by Delta
@@ -157,3 +157,34 @@ def test_reframe_moves_the_held_reference_with_the_odometry_frame():
     run(m, 0.0, 10.0)
     m.reframe((1.0, 0.0, 0.0), (0.0, 2.0, math.pi / 2))
     assert m.state.q == pytest.approx((0.0, 2.0, math.pi / 2)) and m.source == "hold"
+
+
+inside = st.tuples(*(st.floats(lo, hi) for lo, hi in zip(LOWER, UPPER)))
+accelerations = st.tuples(*(st.floats(-2.0, 2.0) for _ in range(3)))
+
+
+@settings(max_examples=150, deadline=None)
+@given(inside, accelerations)
+def test_a_stop_from_any_state_inside_condition_14_stays_inside_and_rests(velocity, acceleration):
+    """The state of an analytic trajectory at a switch: any velocity inside the interval, any
+    acceleration (above the stop's limit too)."""
+    shaper = Shaper(DT, Reference((0.0, 0.0, 0.0), velocity, acceleration))
+    shaper.velocity((0.0, 0.0, 0.0), STOPPING)
+    for _ in range(5000):
+        state = shaper.step()
+        assert STOPPING.contains(state.qdot, 1e-9), state.qdot
+        if shaper.finished:
+            break
+    assert shaper.finished and state.qdot == pytest.approx((0.0, 0.0, 0.0), abs=1e-9)
+
+
+def test_the_end_of_a_trajectory_stops_to_rest_without_a_jump():
+    daisy = Daisy(1.0, 0.7, 0.2, 5, 2 * math.pi / 25.0, (0.5, 0.5))
+    m = motion()
+    m.follow(daisy, 3.0, approach=False)
+    samples = run(m, 0.0, 5.0)
+    assert m.trajectory_done and m.source == "hold"
+    # the daisy starts with a jump from rest (no approach); after that, no jump at its end or anywhere
+    check_continuous_and_inside(samples[5:])
+    stop = [r for t, r in samples if t > 3.0]
+    assert max(abs(r.qddot[0]) for r in stop) <= 0.5 + 1e-9  # within the stop's deceleration

@@ -17,8 +17,8 @@ from ..canbus import cansimple as cs
 from ..canbus.budget import frame_bits
 from ..daemon.hardware import OdriveAxes
 from ..errors import LogError, OmrError
-from ..logs.layout import (EVENTS_TOPIC, FRAME_TOPICS, RX_TOPIC, STATE_TOPIC, SUMMARY_METADATA, TIMING_TOPIC,
-                           frame_record)
+from ..logs.layout import (COMMANDS_TOPIC, EVENTS_TOPIC, FRAME_TOPICS, RX_TOPIC, STATE_TOPIC, SUMMARY_METADATA,
+                           TIMING_TOPIC, frame_record)
 from ..logs.reader import McapLog
 from ..metrics.runstats import RunStats
 
@@ -69,7 +69,7 @@ def report(path, bitrate: int | None = None) -> dict:
     by_id = {"rx": Counter(), "tx": Counter()}
     tx = bits = 0
     first_stamp = last_stamp = None
-    events, faults = [], []
+    events, faults, commands = [], [], []
     step_torques = 0  # Set_Input_Torque frames since the last control step
     for topic, _, msg in log.messages():
         if stats is None:  # the run's metadata precedes every message
@@ -101,6 +101,9 @@ def report(path, bitrate: int | None = None) -> dict:
                            "detail": msg["detail"]})
             if msg["level"] == "fault":
                 faults.append(msg["detail"])
+        elif topic == COMMANDS_TOPIC:
+            commands.append({"t": round(msg["t"], 6), "source": msg["source"], "command": msg["command"],
+                             "answer": msg["answer"]})
     if stats is None:
         raise LogError(f"{path}: no complete message ({log.status()})")
     recorded = json.loads(log.metadata.get(SUMMARY_METADATA, {}).get("json", "{}"))
@@ -130,4 +133,5 @@ def report(path, bitrate: int | None = None) -> dict:
         bus_load=round(bits / span / rate, 4) if span and rate and mode != "lockstep" else None,
         bitrate=rate,
         events=events,
+        commands=commands,
     )

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from ..errors import OmrError
 
-SUBCOMMANDS = ("simulate", "run", "demo", "replay", "check_config")
+SUBCOMMANDS = ("simulate", "run", "demo", "replay", "check_config", "send", "status", "teleop")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -39,6 +40,9 @@ def main(argv=None) -> int:
         return exc.exit_code
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # the reader went away (| head): stop writing, as Unix tools do
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
 
 
 if __name__ == "__main__":

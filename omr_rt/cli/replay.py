@@ -41,6 +41,10 @@ def format_report(summary: dict) -> str:
             lines.append(f"frames {direction} by id: " + ", ".join(f"{k} {v}" for k, v in ids.items()))
     for e in summary["events"]:
         lines.append(f"  {e['t']:10.3f} s  {e['level']:7}  {e['event']}: {e['detail']}")
+    if summary["commands"]:
+        lines.append(f"commands: {len(summary['commands'])}")
+    for c in summary["commands"]:
+        lines.append(f"  {c['t']:10.3f} s  {c['source']}: {c['command']} -> {c['answer']}")
     return "\n".join(lines)
 
 

@@ -6,11 +6,11 @@ across fields. The names most callers need are re-exported here.
 """
 
 from .checks import budget_of, validate
-from .loader import MOVED, default_path, from_dict, load, load_file, load_string
+from .loader import MOVED, default_path, from_dict, load, load_file, load_string, load_waypoints
 from .schema import (AXES, BoardsConfig, CanConfig, Config, ControllerConfig, DaemonConfig, FirmwareSimConfig,
                      LoggingConfig, PlantOverrides, RobotConfig, SimulationConfig, TrajectoryConfig)
 
 __all__ = ["AXES", "MOVED", "BoardsConfig", "CanConfig", "Config", "ControllerConfig", "DaemonConfig",
            "FirmwareSimConfig", "LoggingConfig", "PlantOverrides", "RobotConfig", "SimulationConfig",
            "TrajectoryConfig", "budget_of", "default_path", "from_dict", "load", "load_file", "load_string",
-           "validate"]
+           "load_waypoints", "validate"]

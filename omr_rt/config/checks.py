@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from ..canbus.budget import MAX_LOAD, Budget, Flow, bus_budget
 from ..errors import ConfigError
-from .schema import (AT_END, AXES, CONTROLLER_KINDS, FRAMES, INTEGRATOR_NAMES, ON_LOG_FAILURE, ON_START,
-                     TORQUE_FRAME_BYTES, TRAJECTORY_NAMES, Config)
+from .schema import (APPROACHES, AT_END, AXES, CONTROLLER_KINDS, FRAMES, INTEGRATOR_NAMES, ON_FAULT, ON_LOG_FAILURE,
+                     ON_START, REFERENCE_NAMES, TORQUE_FRAME_BYTES, Config)
 
 
 def _one_of(where: str, value, choices) -> None:
@@ -72,10 +72,13 @@ def check_controller(config: Config) -> None:
 
 def check_trajectory(config: Config) -> None:
     t = config.trajectory
-    _one_of("[trajectory] name", t.name, TRAJECTORY_NAMES)
+    _one_of("[trajectory] name", t.name, REFERENCE_NAMES)
     _positive("[trajectory]", t, ("duration_s",))
     _one_of("[trajectory] at_end", t.at_end, AT_END)
     _one_of("[trajectory] frame", t.frame, FRAMES)
+    _one_of("[trajectory] approach", t.approach, APPROACHES)
+    if t.name == "path" and not t.path.file:
+        raise ConfigError("[trajectory] name = \"path\" needs [trajectory.path] file")
     for key in ("daisy", "circle", "figure_eight"):
         _positive(f"[trajectory.{key}]", getattr(t, key), ("period_s",))
 
@@ -136,8 +139,16 @@ def check_daemon(config: Config) -> None:
     _positive_per_axis("[daemon] rest_velocity", d.rest_velocity)
     _positive("[daemon]", d, ("stop_timeout_s", "max_send_failure_s"))
     _non_negative("[daemon]", d, ("send_retries", "safe_stop_retry_s"))
+    _one_of("[daemon] on_fault", d.on_fault, ON_FAULT)
     if d.send_retries > 10:
         raise ConfigError(f"[daemon] send_retries must be at most 10 (a tick has to end), got {d.send_retries}")
+
+
+def check_commands(config: Config) -> None:
+    c = config.commands
+    _positive("[commands]", c, ("timeout_s", "max_rate_hz", "status_rate_hz"))
+    _positive_per_axis("[commands] max_acceleration", c.max_acceleration)
+    _positive_per_axis("[commands] max_jerk", c.max_jerk)
 
 
 def check_logging(config: Config) -> None:
@@ -171,7 +182,7 @@ def check_budget(config: Config) -> None:
 
 
 CHECKS = (check_robot, check_controller, check_trajectory, check_simulation, check_can, check_boards,
-          check_firmware_sim, check_daemon, check_logging, check_budget)
+          check_firmware_sim, check_daemon, check_commands, check_logging, check_budget)
 
 
 def validate(config: Config) -> None:

@@ -22,7 +22,8 @@ import types
 import typing
 from pathlib import Path
 
-from ..errors import ConfigError
+from ..control.waypoints import parse_waypoints
+from ..errors import ConfigError, TrajectoryError
 from .checks import validate
 from .schema import SECTIONS, Config
 
@@ -137,6 +138,23 @@ def load_file(path: str | Path) -> Config:
     except UnicodeDecodeError as exc:
         raise ConfigError(f"cannot read config {path}: not UTF-8 text") from exc
     return load_string(text, str(path))
+
+
+def load_waypoints(config: Config) -> tuple[bool, list[tuple[float, ...]]]:
+    """The waypoints of [trajectory.path] file (relative to the config file's folder): (timed, rows).
+    A malformed file is a ConfigError naming its line."""
+    path = Path(config.trajectory.path.file)
+    if not path.is_absolute() and Path(config.source).is_file():
+        path = Path(config.source).resolve().parent / path
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"[trajectory.path] file: cannot read {path}: {getattr(exc, 'strerror', None) or exc}") \
+            from exc
+    try:
+        return parse_waypoints(text, str(path))
+    except TrajectoryError as exc:
+        raise ConfigError(f"[trajectory.path] {exc}") from None
 
 
 def default_path() -> Path:

@@ -19,6 +19,10 @@ CONTROLLER_KINDS = ("bv", "ct")
 INTEGRATOR_NAMES = tuple(INTEGRATORS)
 AT_END = ("hold", "stop")  # what the daemon does after [trajectory] duration_s
 FRAMES = ("start", "world")  # where a trajectory is placed
+APPROACHES = ("shaped", "none")
+REFERENCE_NAMES = TRAJECTORY_NAMES + ("path",)  # [trajectory] name: an analytic trajectory, or waypoints
+ON_FAULT = ("exit", "latch")
+FRAMES_OF_VELOCITY = ("body", "world")
 ON_START = ("hold", "trajectory")
 ON_LOG_FAILURE = ("continue", "stop")
 TORQUE_FRAME_BYTES = (4, 8)
@@ -114,17 +118,32 @@ class ConstantConfig:
 
 
 @dataclass(frozen=True)
+class PathConfig:
+    """Waypoints followed through the online shaper: a CSV file of ``t,x,y,phi`` (timed: each
+    reached no earlier than t [s] after the path began) or ``x,y,phi`` rows, or a JSON list of
+    such lists; positions [m, m, rad] in the frame of [trajectory] frame. Relative to the config
+    file's folder."""
+
+    file: str = ""
+
+
+@dataclass(frozen=True)
 class TrajectoryConfig:
-    name: str = "daisy"
+    name: str = "daisy"  # REFERENCE_NAMES
     duration_s: float = 25.0
     at_end: str = "hold"  # AT_END: what the daemon does after duration_s
     # FRAMES: "start" places the reference at the pose where the daemon armed (the origin of its
     # odometry frame), "world" takes its coordinates as they are in the odometry frame
     frame: str = "start"
+    # APPROACHES: "shaped" enters a trajectory by a shaped move from where the robot is to its first
+    # state, and starts its clock there; "none" starts it at once (the paper's reproduction, which
+    # starts with that error on purpose)
+    approach: str = "shaped"
     daisy: DaisyConfig = field(default_factory=DaisyConfig)
     circle: CircleConfig = field(default_factory=CircleConfig)
     figure_eight: FigureEightConfig = field(default_factory=FigureEightConfig)
     constant: ConstantConfig = field(default_factory=ConstantConfig)
+    path: PathConfig = field(default_factory=PathConfig)
 
 
 @dataclass(frozen=True)
@@ -235,6 +254,28 @@ class DaemonConfig:
     max_send_failure_s: float = 0.02
     safe_stop_retry_s: float = 1.0  # the stop's own frames are retried this long
     estop_on_fault: bool = False  # an immediate stop also sends Estop to every board
+    # ON_FAULT: after a FAULT's immediate stop, "exit" with code 3 (the unit does not restart it), or
+    # "latch": stay up, disarmed, until `omr-rt send clear-fault` (or SIGTERM: exit 3)
+    on_fault: str = "exit"
+
+
+@dataclass(frozen=True)
+class CommandsConfig:
+    """The command interface: one JSON object per line on a Unix stream socket (see the README).
+
+    ``socket`` "" means $RUNTIME_DIRECTORY/cmd.sock (systemd's RuntimeDirectory=), else
+    $XDG_RUNTIME_DIR/omr-rt/cmd.sock, else /tmp/omr-rt-<uid>/cmd.sock. Every command is
+    shaped into a reference within condition (14) and these limits (world frame).
+    """
+
+    enabled: bool = True
+    socket: str = ""
+    group: str = "omr-rt"  # the socket is mode 0660 for this group, where it exists
+    timeout_s: float = 0.5  # a velocity command holds this long unless renewed (the deadman)
+    max_acceleration: Vec3 = (0.5, 0.5, 1.0)  # m/s^2, m/s^2, rad/s^2
+    max_jerk: Vec3 = (5.0, 5.0, 10.0)  # m/s^3, m/s^3, rad/s^3
+    max_rate_hz: float = 200.0  # commands a second per client; more are refused and counted
+    status_rate_hz: float = 20.0  # how often the loop tells the command server its state
 
 
 @dataclass(frozen=True)
@@ -260,6 +301,7 @@ class Config:
     boards: BoardsConfig = field(default_factory=BoardsConfig)
     firmware_sim: FirmwareSimConfig = field(default_factory=FirmwareSimConfig)
     daemon: DaemonConfig = field(default_factory=DaemonConfig)
+    commands: CommandsConfig = field(default_factory=CommandsConfig)
     logging: LoggingConfig = field(default_factory=LoggingConfig)
     source: str = "<defaults>"
     text: str = ""  # the TOML it was loaded from, for the log

@@ -13,7 +13,7 @@ q_d, qdot_d and qddot_d stay continuous. Only a state that does not come from
 this shaper (an analytic trajectory's, at a switch) can carry an acceleration
 that would take the velocity out before the jerk limit turns it round; there
 the start acceleration is dropped on that axis
-(:func:`~omr_rt.control.stopping.safe_start_acceleration`).
+(:func:`safe_start_acceleration`).
 
 ``step`` costs about 0.3 us; a new target about 3-20 us once. Pure: no clock,
 the caller steps it once per tick of ``period_s``.
@@ -27,10 +27,17 @@ from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ru
 
 from ..errors import TrajectoryError
 from .model import Vec3
-from .stopping import safe_start_acceleration
 from .trajectories import Reference
 
 ZERO: Vec3 = (0.0, 0.0, 0.0)
+
+
+def safe_start_acceleration(velocity: float, acceleration: float, jerk: float, low: float, high: float) -> float:
+    """The initial acceleration to brake from: ``acceleration``, or 0 where the velocity it would
+    reach before the jerk limit turns it round (v + a |a| / 2 j) lies outside [low, high]."""
+    peak = velocity + acceleration * abs(acceleration) / (2.0 * jerk)
+    # a state on one of ruckig's own profiles lands on the interval's edge exactly: allow rounding
+    return acceleration if low - 1e-9 <= peak <= high + 1e-9 else 0.0
 
 
 @dataclass(frozen=True)

@@ -126,11 +126,19 @@ class Placed:
 
     def sample(self, t: float) -> Reference:
         r = self.inner.sample(t)
-        ox, oy, heading = self.origin
+        heading = self.origin[2]
         c, s = math.cos(heading), math.sin(heading)
-        (x, y, phi), (vx, vy, w), (ax, ay, alpha) = r.q, r.qdot, r.qddot
-        return Reference((ox + c * x - s * y, oy + s * x + c * y, heading + phi),
-                         (c * vx - s * vy, s * vx + c * vy, w), (c * ax - s * ay, s * ax + c * ay, alpha))
+        (vx, vy, w), (ax, ay, alpha) = r.qdot, r.qddot
+        return Reference(place(self.origin, r.q), (c * vx - s * vy, s * vx + c * vy, w),
+                         (c * ax - s * ay, s * ax + c * ay, alpha))
+
+
+def place(origin: Vec3, pose: Vec3) -> Vec3:
+    """``pose`` [m, m, rad] given relative to ``origin``, in the frame ``origin`` is given in."""
+    ox, oy, heading = origin
+    x, y, phi = pose
+    c, s = math.cos(heading), math.sin(heading)
+    return (ox + c * x - s * y, oy + s * x + c * y, heading + phi)
 
 
 NAMES = ("daisy", "circle", "figure_eight", "constant")

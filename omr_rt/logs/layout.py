@@ -11,6 +11,7 @@ and ``mcap cat --json`` decode them with no code of this project):
   /can/tx       every frame sent
   /omr/timing   per tick: tick, wake_latency_us, compute_us, missed
   /omr/events   lifecycle and faults: t, level, event, detail
+  /omr/commands every request to the command socket: t, source, command, answer
 
 Times: ``log_time`` is integer nanoseconds (simulated time for offline runs,
 CLOCK_REALTIME for the daemon); inside messages, ``t`` is seconds since the
@@ -36,6 +37,7 @@ RX_TOPIC = "/can/rx"
 TX_TOPIC = "/can/tx"
 TIMING_TOPIC = "/omr/timing"
 EVENTS_TOPIC = "/omr/events"
+COMMANDS_TOPIC = "/omr/commands"
 FRAME_TOPICS = (RX_TOPIC, TX_TOPIC)
 
 CONFIG_METADATA = "omr_rt.config"  # source, toml: the effective config
@@ -89,8 +91,19 @@ EVENT_SCHEMA = {
         "detail": {"type": "string"},
     },
 }
+COMMAND_SCHEMA = {
+    "title": "omr_rt.Command",
+    "description": "A request to the command socket and the daemon's answer, both as the JSON on the wire.",
+    "type": "object",
+    "properties": {
+        "t": {"type": "number", "description": "time since the daemon started [s]"},
+        "source": {"type": "string", "description": "the request's source, and the client's pid and uid"},
+        "command": {"type": "string"},
+        "answer": {"type": "string"},
+    },
+}
 CHANNELS = {STATE_TOPIC: STATE_SCHEMA, RX_TOPIC: FRAME_SCHEMA, TX_TOPIC: FRAME_SCHEMA,
-            TIMING_TOPIC: TIMING_SCHEMA, EVENTS_TOPIC: EVENT_SCHEMA}
+            TIMING_TOPIC: TIMING_SCHEMA, EVENTS_TOPIC: EVENT_SCHEMA, COMMANDS_TOPIC: COMMAND_SCHEMA}
 
 # -- messages (what the channels hold) ----------------------------------------------------
 
@@ -141,7 +154,7 @@ def parse_run_metadata(metadata: dict) -> RunInfo:
 
 # -- records: the loop -> logger hand-over ------------------------------------------------
 
-FRAMES_RECEIVED, FRAMES_SENT, STATE, TIMING, EVENT, METADATA = range(6)
+FRAMES_RECEIVED, FRAMES_SENT, STATE, TIMING, EVENT, METADATA, COMMAND = range(7)
 
 
 class FramesReceived(NamedTuple):
@@ -189,7 +202,12 @@ class MetadataRecord(NamedTuple):
     data: dict
 
 
-RECORD_TYPES = (FramesReceived, FramesSent, StateRecord, TimingRecord, EventRecord, MetadataRecord)
+class CommandRecord(NamedTuple):
+    t: float
+    entry: bytes  # the command server's JSON: wall_ns, source, command, answer
+
+
+RECORD_TYPES = (FramesReceived, FramesSent, StateRecord, TimingRecord, EventRecord, MetadataRecord, CommandRecord)
 
 
 def frames_received(frames: list) -> tuple:
@@ -214,6 +232,10 @@ def event_record(wall_ns: int, t: float, level: str, event: str, detail: str) ->
 
 def metadata_record(name: str, data: dict) -> tuple:
     return (METADATA, name, data)
+
+
+def command_record(t: float, entry: bytes) -> tuple:
+    return (COMMAND, t, entry)
 
 
 def decode(record: tuple):

@@ -17,6 +17,7 @@ waited for.
 from __future__ import annotations
 
 import collections
+import json
 import os
 import pickle
 import signal
@@ -28,8 +29,8 @@ from pathlib import Path
 from ..canbus.frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_RTR
 from ..errors import LogError
 from . import layout
-from .layout import (EVENT, EVENTS_TOPIC, FRAMES_RECEIVED, FRAMES_SENT, METADATA, RUN_METADATA, RX_TOPIC, STATE,
-                     STATE_TOPIC, TIMING, TIMING_TOPIC, TX_TOPIC, frame_message, state_message)
+from .layout import (COMMAND, COMMANDS_TOPIC, EVENT, EVENTS_TOPIC, FRAMES_RECEIVED, FRAMES_SENT, METADATA, RUN_METADATA,
+                     RX_TOPIC, STATE, STATE_TOPIC, TIMING, TIMING_TOPIC, TX_TOPIC, frame_message, state_message)
 from .writer import LogWriter
 
 BACKLOG_BATCHES = 10_000  # about 10 s of ticks at 1 kHz before records are dropped
@@ -101,6 +102,10 @@ def write_records(writer: LogWriter, records) -> None:
             writer.add(EVENTS_TOPIC, e.wall_ns, {"t": e.t, "level": e.level, "event": e.event, "detail": e.detail})
         elif kind == METADATA:
             writer.add_metadata(rec[1], rec[2])
+        elif kind == COMMAND:
+            entry = json.loads(rec[2])
+            writer.add(COMMANDS_TOPIC, entry["wall_ns"], {"t": rec[1], "source": entry["source"],
+                                                          "command": entry["command"], "answer": entry["answer"]})
 
 
 def background_cpus(loop_cpus) -> set[int]:

@@ -1,0 +1,180 @@
+"""The command wire format: one JSON object per line, answered by one JSON object per line.
+
+Requests (``id``, any JSON value, is echoed in the answer; ``source`` names the sender in the log)::
+
+  {"cmd": "velocity", "vx": 0.1, "vy": 0.0, "wz": 0.0, "frame": "body"}   m/s, m/s, rad/s; "body" | "world"
+  {"cmd": "goal", "x": 1.0, "y": 0.5, "phi": 0.0, "relative": false}      m, m, rad, odometry frame
+  {"cmd": "path", "waypoints": [[x, y, phi], ...]}                        or [[t, x, y, phi], ...], t in s
+  {"cmd": "trajectory", "name": "circle"}                                 a built-in, as configured
+  {"cmd": "stop"}  {"cmd": "hold"}  {"cmd": "arm"}  {"cmd": "disarm"}
+  {"cmd": "set-pose", "x": 0.0, "y": 0.0, "phi": 0.0}                     the odometry frame moves
+  {"cmd": "clear-fault"}  {"cmd": "estop"}  {"cmd": "status"}
+
+Answers: ``{"ok": {...}}`` or ``{"error": "one line"}``. A refused command
+changes nothing. :func:`parse` is what the server runs on a line;
+:func:`pack`/:func:`unpack` carry an accepted command to the loop in a
+fixed binary layout (``struct`` only: the loop never parses text).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+from typing import NamedTuple
+
+from ..control.trajectories import NAMES as TRAJECTORY_NAMES
+from ..control.waypoints import MAX_WAYPOINTS, check_waypoints
+from ..errors import OmrError
+
+MAX_LINE = 1 << 20  # bytes of one request: a long path fits, a runaway stream does not
+MAX_SPEED = 100.0  # |v| [m/s, rad/s] a velocity command may ask (the bounds clamp it further)
+MAX_COORDINATE = 1e4  # |x|, |y| [m], |phi| [rad] of a goal or a pose
+KINDS = ("velocity", "goal", "path", "trajectory", "stop", "hold", "arm", "disarm", "set-pose", "clear-fault",
+         "estop", "status")
+_FIELDS = {"velocity": {"vx", "vy", "wz", "frame"}, "goal": {"x", "y", "phi", "relative"}, "path": {"waypoints"},
+           "trajectory": {"name"}, "set-pose": {"x", "y", "phi"}}
+_COMMON = {"cmd", "id", "source"}
+
+
+class CommandError(OmrError):
+    """A request the daemon refuses: the answer's one line."""
+
+    exit_code = 2
+
+
+class Command(NamedTuple):
+    kind: str
+    values: tuple = ()  # velocity: vx, vy, wz; goal, set-pose: x, y, phi; trajectory: its index in NAMES
+    flag: bool = False  # velocity: body frame; goal: relative; path: timed
+    waypoints: tuple = ()  # path: (x, y, phi) or (t, x, y, phi) rows
+
+
+def _number(request: dict, key: str, limit: float, default=None) -> float:
+    value = request.get(key, default)
+    if value is None:
+        raise CommandError(f"{request['cmd']} needs {key}")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise CommandError(f"{request['cmd']}: {key} must be a finite number, got {value!r}")
+    if abs(value) > limit:
+        raise CommandError(f"{request['cmd']}: |{key}| must be at most {limit:g}, got {value:g}")
+    return float(value)
+
+
+def parse(line: bytes | str) -> tuple[Command, dict]:
+    """(the command, the request object) of one request line; CommandError if it is refused."""
+    if len(line) > MAX_LINE:
+        raise CommandError(f"a request is at most {MAX_LINE} bytes")
+    try:
+        request = json.loads(line)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise CommandError(f"not a JSON object: {exc}") from None
+    if not isinstance(request, dict):
+        raise CommandError("a request is one JSON object, e.g. {\"cmd\": \"status\"}")
+    kind = request.get("cmd")
+    if kind not in KINDS:
+        raise CommandError(f"unknown command {kind!r} (known: {', '.join(KINDS)})")
+    unknown = set(request) - _COMMON - _FIELDS.get(kind, set())
+    if unknown:
+        raise CommandError(f"{kind}: unknown field {sorted(unknown)[0]!r}")
+    if kind == "velocity":
+        frame = request.get("frame", "body")
+        if frame not in ("body", "world"):
+            raise CommandError(f"velocity: frame must be body or world, got {frame!r}")
+        values = tuple(_number(request, key, MAX_SPEED, 0.0) for key in ("vx", "vy", "wz"))
+        return Command(kind, values, frame == "body"), request
+    if kind in ("goal", "set-pose"):
+        values = tuple(_number(request, key, MAX_COORDINATE) for key in ("x", "y", "phi"))
+        relative = request.get("relative", False)
+        if not isinstance(relative, bool):
+            raise CommandError(f"goal: relative must be true or false, got {relative!r}")
+        return Command(kind, values, relative), request
+    if kind == "path":
+        rows = request.get("waypoints")
+        if not isinstance(rows, list) or not all(isinstance(r, list) for r in rows):
+            raise CommandError("path needs waypoints: a list of [x, y, phi] or [t, x, y, phi] lists")
+        try:
+            timed, points = check_waypoints(rows, lambda k: "path" if k is None else f"path: waypoint {k + 1}")
+        except OmrError as exc:
+            raise CommandError(str(exc)) from None
+        for point in points:
+            if any(abs(v) > MAX_COORDINATE for v in point[-3:]):
+                raise CommandError(f"path: coordinates must be at most {MAX_COORDINATE:g} in size")
+        return Command(kind, (), timed, tuple(points)), request
+    if kind == "trajectory":
+        name = request.get("name")
+        if name not in TRAJECTORY_NAMES:
+            raise CommandError(f"trajectory: name must be one of {', '.join(TRAJECTORY_NAMES)}; got {name!r}")
+        return Command(kind, (float(TRAJECTORY_NAMES.index(name)),)), request
+    return Command(kind), request
+
+
+def answer(result=None, error: str | None = None, request_id=None) -> bytes:
+    reply = {"error": error} if error is not None else {"ok": result if result is not None else {}}
+    if request_id is not None:
+        reply["id"] = request_id
+    return json.dumps(reply, allow_nan=False).encode() + b"\n"
+
+
+# -- to the loop: struct only ---------------------------------------------------------------
+
+_HEAD = struct.Struct("<BB3dI")  # kind, flag, three values, waypoint count
+_POINT = struct.Struct("<4d")
+
+
+def pack(command: Command) -> bytes:
+    values = tuple(command.values) + (0.0,) * (3 - len(command.values))
+    head = _HEAD.pack(KINDS.index(command.kind), command.flag, *values, len(command.waypoints))
+    rows = b"".join(_POINT.pack(*((0.0,) * (4 - len(p)) + tuple(p))) for p in command.waypoints)
+    return head + rows
+
+
+def unpack(data: bytes) -> Command:
+    """The loop's side: struct, no text. Real-time safe for commands without waypoints."""
+    kind, flag, a, b, c, count = _HEAD.unpack_from(data)
+    name = KINDS[kind]
+    if name == "path":
+        timed = bool(flag)
+        rows = tuple(row if timed else row[1:] for row in _POINT.iter_unpack(data[_HEAD.size:]))
+        return Command(name, (), timed, rows[:min(count, MAX_WAYPOINTS)])
+    return Command(name, (a, b, c), bool(flag))
+
+
+# -- the loop's state, for status: from the loop to the server -------------------------------
+
+STATES = ("STARTING", "DISARMED", "ARMING", "HOLD", "RUNNING", "STOPPING", "FAULT", "FINISHED", "ERROR")
+SOURCES = ("none", "hold", "trajectory", "approach", "velocity", "goal", "path", "stop")
+_STATUS = struct.Struct("<BB16d3Q")  # state, source, target, pose, velocity, reference pose, reference velocity,
+# control time, ticks, deadline misses, send errors; then the fault's text (UTF-8)
+_NONE = (math.nan,) * 3
+
+
+class Status(NamedTuple):
+    state: str
+    source: str
+    target: tuple | None
+    pose: tuple
+    velocity: tuple
+    reference_pose: tuple
+    reference_velocity: tuple
+    t: float
+    ticks: int
+    deadline_misses: int
+    send_errors: int
+    fault: str | None
+
+
+def pack_status(status: Status) -> bytes:
+    """Real-time safe: one struct pack."""
+    return _STATUS.pack(STATES.index(status.state), SOURCES.index(status.source), *(status.target or _NONE),
+                        *status.pose, *status.velocity, *status.reference_pose, *status.reference_velocity,
+                        status.t, status.ticks, status.deadline_misses, status.send_errors) + \
+        (status.fault or "").encode()
+
+
+def unpack_status(data: bytes) -> Status:
+    v = _STATUS.unpack_from(data)
+    target = tuple(v[2:5])
+    fault = data[_STATUS.size:].decode(errors="replace")
+    return Status(STATES[v[0]], SOURCES[v[1]], None if math.isnan(target[0]) else target, v[5:8], v[8:11],
+                  v[11:14], v[14:17], v[17], v[18], v[19], v[20], fault or None)

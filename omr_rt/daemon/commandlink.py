@@ -1,0 +1,85 @@
+"""The loop's end of the command server (:mod:`omr_rt.commands.server`): commands in, state out.
+
+:class:`CommandLink` forks the server process with the listening socket and
+keeps a ``SOCK_SEQPACKET`` socketpair to it. ``poll`` (once per tick, after
+the write) takes what the server accepted, already packed, and the log
+entries of every request, which go to the logger as they came; ``publish``
+sends the loop's state. Neither blocks: a poll with nothing to read is one
+``poll(2)``, a state the server cannot take now is dropped (the next one
+follows soon).
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import socket
+import sys
+import time
+
+from ..commands.protocol import Command, Status, pack_status, unpack
+from ..commands.server import TO_LOG, TO_LOOP, open_listener, server_main, socket_path
+
+
+class CommandLink:
+    def __init__(self, config, background_cpus):
+        self.path = socket_path(config.commands.socket)
+        listener = open_listener(self.path, config.commands.group)
+        ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        sys.stdout.flush(), sys.stderr.flush()
+        self.pid = os.fork()
+        if self.pid == 0:  # the command server
+            ours.close()
+            code = 1
+            try:
+                code = server_main(listener, theirs, config, background_cpus)
+            finally:
+                os._exit(code)
+        listener.close()
+        theirs.close()
+        ours.setblocking(False)
+        self.sock = ours
+        self._readable = select.poll()
+        self._readable.register(ours.fileno(), select.POLLIN)
+        self.log_entries: list[bytes] = []  # JSON of requests and answers, for /omr/commands
+        self.closed = False  # the server is gone
+
+    def poll(self) -> list[Command]:
+        """The commands accepted since the last poll, in order. Real-time safe."""
+        out = []
+        while self._readable.poll(0):
+            try:
+                data = self.sock.recv(1 << 20)
+            except BlockingIOError:
+                break
+            except OSError:
+                data = b""
+            if not data:
+                self.closed = True
+                self._readable.unregister(self.sock.fileno())
+                break
+            if data[:1] == TO_LOOP:
+                out.append(unpack(data[1:]))
+            elif data[:1] == TO_LOG:
+                self.log_entries.append(data[1:])
+        return out
+
+    def publish(self, status: Status) -> None:
+        """The loop's state to the server, if it can take it now."""
+        try:
+            self.sock.send(pack_status(status))
+        except (BlockingIOError, OSError):
+            pass
+
+    def close(self, timeout_s: float = 5.0) -> None:
+        """End the server (it sees the link close) and reap it."""
+        self.sock.close()
+        deadline = time.monotonic() + timeout_s
+        while True:
+            pid, _ = os.waitpid(self.pid, os.WNOHANG)
+            if pid or time.monotonic() > deadline:
+                break
+            time.sleep(0.01)
+        if not pid:
+            os.kill(self.pid, 9)
+            os.waitpid(self.pid, 0)

@@ -1,0 +1,93 @@
+"""What the daemon's reference may be, decided before any frame is sent.
+
+:class:`References` builds the limits every shaped reference keeps (condition
+(14)'s interval, the command and stop limits), the built-in trajectories with
+their velocities sampled once, so that condition (14) can be checked for any
+placement without sampling again, and the configured path's waypoints; and it
+starts the reference of ``[daemon] on_start`` (or ``--trajectory``) on a
+:class:`~omr_rt.control.motion.Motion`.
+
+A trajectory is placed per ``[trajectory] frame``: ``start`` at the pose where
+it starts (where the daemon armed, for on_start), ``world`` as written. A
+placement turns its velocities, so (14) is checked for the heading it is
+placed at (a numpy pass over the samples, about 0.3 ms: taken after a tick's
+write, and only when a trajectory is asked for).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..config import Config, load_waypoints
+from ..control.motion import Motion
+from ..control.shaper import ShapingLimits
+from ..control.trajectories import NAMES, Placed, check_condition_14, make_trajectory, place
+from ..errors import TrajectoryError
+
+CHECK_STEP_S = 1e-3
+
+
+class References:
+    def __init__(self, config: Config, trajectory: str | None = None):
+        c, d, t = config.controller, config.daemon, config.trajectory
+        self.lower = tuple(lo + dl for lo, dl in zip(c.lower_bounds, c.delta))
+        self.upper = tuple(hi - dl for hi, dl in zip(c.upper_bounds, c.delta))
+        self.commands = ShapingLimits(self.lower, self.upper, config.commands.max_acceleration,
+                                      config.commands.max_jerk)
+        self.stopping = ShapingLimits(self.lower, self.upper, d.stop_deceleration, d.stop_jerk)
+        self.config = config
+        self.duration_s = t.duration_s
+        self.frame, self.approach = t.frame, t.approach == "shaped"
+        # what it does once armed: --trajectory NAME, else on_start's choice
+        self.start_name = trajectory or (t.name if d.on_start == "trajectory" else "hold")
+        self.names = NAMES  # a trajectory command carries its index here
+        self.trajectories = {name: make_trajectory(t, name) for name in NAMES}
+        # Proposition 2 needs (14) over the whole reference: the configured one is refused now
+        # (with the axis and time), also when the daemon only holds: it is what it would be asked to run
+        for name in {t.name, self.start_name} - {"path", "hold"}:
+            check_condition_14(self.trajectories[name], c, t.duration_s, CHECK_STEP_S)
+        times = np.arange(0.0, t.duration_s + CHECK_STEP_S / 2, CHECK_STEP_S)
+        self._velocities = {name: np.array([traj.sample(float(k)).qdot for k in times])
+                            for name, traj in self.trajectories.items()}
+        self.waypoints = load_waypoints(config) if "path" in (t.name, self.start_name) else None
+
+    def placement_refusal(self, name: str, heading: float) -> str | None:
+        """Why trajectory ``name`` placed at ``heading`` [rad] would break (14); None if it keeps it."""
+        v = self._velocities[name]
+        c, s = math.cos(heading), math.sin(heading)
+        turned = np.column_stack((c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1], v[:, 2]))
+        low, high = np.array(self.lower) - 1e-12, np.array(self.upper) + 1e-12
+        bad = (turned < low) | (turned > high)
+        if not bad.any():
+            return None
+        k, axis = np.argwhere(bad)[0]
+        return (f"trajectory {name} placed at heading {heading:.3f} rad breaks condition (14) on "
+                f"{('x', 'y', 'phi')[axis]} at t = {k * CHECK_STEP_S:.3f} s")
+
+    def follow(self, motion: Motion, name: str) -> None:
+        """Run trajectory ``name`` from the motion's present state (placed per [trajectory] frame)."""
+        trajectory = self.trajectories[name]
+        pose = motion.state.q
+        heading = pose[2] if self.frame == "start" else 0.0
+        why = self.placement_refusal(name, heading)
+        if why:
+            raise TrajectoryError(why)
+        if self.frame == "start":
+            trajectory = Placed(trajectory, pose)
+        motion.follow(trajectory, self.duration_s, approach=self.approach)
+
+    def begin(self, motion: Motion) -> None:
+        """What the daemon does once armed: hold, the configured trajectory, or the path."""
+        if self.start_name == "path":
+            timed, points = self.waypoints
+            if self.frame == "start":
+                points = [p[:-3] + place(motion.state.q, p[-3:]) for p in points]
+            motion.path(points, timed)
+        elif self.start_name != "hold":
+            self.follow(motion, self.start_name)
+
+    def motion(self, period_s: float, pose) -> Motion:
+        return Motion(period_s, self.commands, self.stopping, pose)
+
