@@ -230,5 +230,7 @@ def test_hold_on_start_holds_where_it_armed(tmp_path, channel):
     assert all(m["q_d"] == [0.0, 0.0, 0.0] for m in states)  # the pose where it armed: its odometry's origin
     after = [max(abs(v) for v in m["q"]) for m in states if m["t"] >= 2.0]
     assert after and max(after) < 0.01
-    # the plant (the truth) is still where the first run left it
-    assert max(abs(a - b) for a, b in zip(sim_summary["pose"], moved)) < 0.01
+    # the plant (the truth) is still about where the first run left it (a frictionless plant coasts on
+    # at the speed below [daemon] rest_velocity it was stopped at, until the second daemon arms), not
+    # near the daisy's start, a metre away
+    assert max(abs(a - b) for a, b in zip(sim_summary["pose"], moved)) < 0.05

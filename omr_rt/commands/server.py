@@ -26,8 +26,10 @@ import sys
 import time
 from pathlib import Path
 
+from ..control.trajectories import NAMES as TRAJECTORY_NAMES
 from ..errors import ConfigError
-from .protocol import CommandError, Status, answer, pack, parse, unpack_status
+from .protocol import Command, CommandError, Status, answer, pack, parse, unpack_status
+from .references import Placements, References
 
 TO_LOOP, TO_LOG = b"C", b"L"
 MOVING = ("velocity", "goal", "path", "trajectory", "stop", "hold")
@@ -106,8 +108,8 @@ def refusal(kind: str, status: Status | None, latching: bool) -> str | None:
     state = status.state if status else "STARTING"
     if kind in MOVING and state not in ARMED:
         return f"{kind}: the robot is not armed (state {state}){'; send arm first' if state == 'DISARMED' else ''}"
-    if kind == "set-pose" and state != "HOLD":
-        return f"set-pose: only while holding at rest (state {state})"
+    if kind in ("set-pose", "trajectory") and state != "HOLD":
+        return f"{kind}: only while holding at rest (state {state})"
     if kind == "arm" and state != "DISARMED":
         return f"arm: only when disarmed (state {state})"
     if kind == "disarm" and state not in ARMED:
@@ -124,6 +126,7 @@ class Server:
         c = config.controller
         self.bounds = (list(c.lower_bounds), list(c.upper_bounds))
         self.latching = config.daemon.on_fault == "latch"
+        self.placements = Placements(References(config))
         self.status: Status | None = None
         self.counts = {"accepted": 0, "refused": 0, "rate_limited": 0}
         self.selector = selectors.DefaultSelector()
@@ -155,6 +158,8 @@ class Server:
             why = refusal(command.kind, self.status, self.latching)
             if why:
                 raise CommandError(why)
+            if command.kind == "trajectory":
+                command = self._placed(command)
             self.link.sendall(TO_LOOP + pack(command))
             self.counts["accepted"] += 1
             reply = answer({"accepted": command.kind}, request_id=request.get("id"))
@@ -163,6 +168,15 @@ class Server:
             reply = answer(error=str(exc), request_id=request.get("id") if isinstance(request, dict) else None)
         self._log(client, request or line.decode(errors="replace")[:200], reply)
         return reply
+
+    def _placed(self, command: Command) -> Command:
+        """A trajectory command with the heading it will be placed at, once (14) is known to hold there."""
+        name = TRAJECTORY_NAMES[int(command.values[0])]
+        heading = self.placements.references.placement_heading(self.status.reference_pose)
+        why = self.placements.refusal(name, heading)
+        if why:
+            raise CommandError(why)
+        return command._replace(values=(command.values[0], heading, 0.0))
 
     def _log(self, client: _Client, request, reply: bytes) -> None:
         source = request.get("source", "client") if isinstance(request, dict) else "client"

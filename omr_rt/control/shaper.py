@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig
+from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, RuckigError
 
 from ..errors import TrajectoryError
 from .model import Vec3
@@ -114,9 +114,7 @@ class Shaper:
         """Advance one tick; ``finished`` once the target is reached."""
         if not self._moving:
             return self.state
-        result = self._otg.update(self._in, self._out)
-        if result not in (Result.Working, Result.Finished):
-            raise TrajectoryError(f"the reference shaper failed: {result.name}")
+        result = self._update()
         out = self._out
         self.state = Reference(tuple(out.new_position), tuple(out.new_velocity), tuple(out.new_acceleration))
         out.pass_to_input(self._in)
@@ -127,6 +125,24 @@ class Shaper:
             # switches to what comes next where it arrives moving)
             self._moving = self._in.control_interface == ControlInterface.Velocity
         return self.state
+
+    def _update(self):
+        """ruckig's update; where it finds no profile from the present acceleration (above the limits,
+        say), once more from the acceleration limited, then from none: a jump in qddot_d only."""
+        inp = self._in
+        for attempt in range(3):
+            try:
+                result = self._otg.update(inp, self._out)
+            except RuckigError:
+                result = Result.Error
+            if result in (Result.Working, Result.Finished):
+                return result
+            if attempt == 0:
+                inp.current_acceleration = [min(m, max(-m, a)) for a, m in
+                                            zip(inp.current_acceleration, inp.max_acceleration)]
+            else:
+                inp.current_acceleration = [0.0, 0.0, 0.0]
+        raise TrajectoryError(f"the reference shaper found no profile: {result.name}")
 
     def restart(self, state: Reference) -> None:
         """Continue from ``state`` (a switch from another source): no target until one is set."""

@@ -26,7 +26,7 @@ from ..errors import ControlFault, TrajectoryError
 from ..logs.layout import command_record, state_record, timing_record
 from .hardware import OdriveAxes
 from .loop import Phase
-from .plan import References
+from ..commands.references import References
 from .safety import SafetyMonitor
 
 ZERO = (0.0, 0.0, 0.0)
@@ -148,9 +148,10 @@ class Running(Phase):
             motion.goal(command.values, relative=command.flag)
         elif kind == "path":
             motion.path(command.waypoints, command.flag)
-        elif kind == "trajectory":
+        elif kind == "trajectory":  # (14) was checked by the server for this placement's heading
             try:
-                self.crew.references.follow(motion, self.crew.references.names[int(command.values[0])])
+                references = self.crew.references
+                references.follow(motion, references.names[int(command.values[0])], command.values[1])
             except TrajectoryError as exc:
                 self.crew.event("warning", "command-refused", str(exc))
         elif kind == "stop":

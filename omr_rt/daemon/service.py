@@ -42,7 +42,7 @@ from .cycle import EXIT_FAULT, EXIT_OK, ArmingCycle, Outcome, StopReport
 from .hardware import RX, OdriveAxes
 from .loop import Loop
 from .phases import Starting
-from .plan import References
+from ..commands.references import References
 from .running import Crew, Idle, resting_status
 from .safety import SafetyMonitor
 from .sdnotify import Notifier
