@@ -17,8 +17,12 @@ def add_subparser(subparsers) -> None:
 def check(config) -> list[str]:
     """All checks beyond loading; returns lines to print (warnings and facts)."""
     t = config.trajectory
-    check_condition_14(make_trajectory(t), config.controller, t.duration_s)
-    lines = [f"condition (14) holds for {t.name} over {t.duration_s:g} s"]
+    if t.name == "path":
+        timed, points = config_mod.load_waypoints(config)
+        lines = [f"{len(points)} {'timed ' if timed else ''}waypoints in {t.path.file}, shaped within condition (14)"]
+    else:
+        check_condition_14(make_trajectory(t), config.controller, t.duration_s)
+        lines = [f"condition (14) holds for {t.name} over {t.duration_s:g} s"]
     budget = config_mod.budget_of(config)
     warn = "warning: " if budget.load > WARN_LOAD else ""
     lines.append(f"{warn}{budget.describe()}" + (f"; above {WARN_LOAD:.0%}" if warn else ""))

@@ -3,6 +3,8 @@
 socketcan on vcan0 when it is up, else localcan. Runs the configured
 reference (the paper's daisy, one turn, BV) in real time at the configured
 rate, writes the log and a PNG of the run, prints a summary, stops both.
+``--teleop``: the daemon holds instead, and ``omr-rt teleop`` drives it from
+this terminal until X; then the same log, plot and summary.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -28,6 +31,7 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--duration", metavar="S", help="seconds (default: [trajectory] duration_s)")
     p.add_argument("--lockstep", action="store_true", help="deterministic, as fast as the host allows")
     p.add_argument("--json", action="store_true", help="print the daemon's JSON summary")
+    p.add_argument("--teleop", action="store_true", help="drive the simulated robot from the keyboard")
     p.set_defaults(func=run)
 
 
@@ -51,11 +55,16 @@ def run(args) -> int:
     sim = subprocess.Popen(_python("-m", "firmware_sim", *common, *lockstep, "--json"),
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     daemon = None
+    socket = Path(tempfile.mkdtemp(prefix="omr-demo-")) / "cmd.sock"
+    until = ["--hold", "--socket", str(socket)] if args.teleop else ["--duration", str(duration)]
     try:
-        daemon = subprocess.Popen(_python("-m", "omr_rt.cli.main", "run", *common, *lockstep, "--json",
-                                          "--duration", str(duration), "--log", str(log_path)),
-                                  stdout=subprocess.PIPE, text=True)
-        _progress(daemon, duration, not args.lockstep)
+        daemon = subprocess.Popen(_python("-m", "omr_rt.cli.main", "run", *common, *lockstep, "--json", *until,
+                                          "--log", str(log_path)), stdout=subprocess.PIPE, text=True)
+        if args.teleop:
+            _teleop(daemon, socket)
+            daemon.send_signal(signal.SIGTERM)
+        else:
+            _progress(daemon, duration, not args.lockstep)
         out, _ = daemon.communicate()
     except KeyboardInterrupt:
         if daemon is not None:
@@ -92,6 +101,20 @@ def run(args) -> int:
         print(f"simulator: frames in {simulator['frames_in']}, out {simulator['frames_out']}, "
               f"invalid {simulator['invalid']}, watchdog trips {simulator['watchdog_trips']}")
     return summary["exit_code"]
+
+
+def _teleop(daemon, socket: Path) -> None:
+    """``omr-rt teleop`` in this terminal, once the daemon listens."""
+    from argparse import Namespace
+
+    from . import teleop
+
+    deadline = time.monotonic() + 30.0
+    while not socket.exists():
+        if daemon.poll() is not None or time.monotonic() > deadline:
+            return  # its summary says why
+        time.sleep(0.1)
+    teleop.run(Namespace(socket=str(socket), config=None, speed=0.1, joystick=None))
 
 
 def _progress(proc, duration: float, realtime: bool) -> None:

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 from ..daemon.service import Daemon, RunOptions
+from ..errors import ConfigError
 from ..metrics.summary import format_table
 from .common import add_run_arguments, load_config, parse_duration, print_json
 
@@ -14,6 +17,8 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--channel", help="python-can channel (default: [can] channel)")
     p.add_argument("--lockstep", action="store_true", help="tick on fresh estimates (firmware-sim --lockstep)")
     p.add_argument("--log", metavar="FILE.mcap", help="log file (default: [logging] folder, by start time)")
+    p.add_argument("--hold", action="store_true", help="hold once armed, whatever [daemon] on_start says")
+    p.add_argument("--socket", metavar="PATH", help="the command socket (default: [commands] socket)")
     p.set_defaults(func=run)
 
 
@@ -36,7 +41,13 @@ def format_run(summary: dict) -> str:
 
 
 def run(args) -> int:
+    if args.hold and args.trajectory:
+        raise ConfigError("--hold and --trajectory ask for different things: give one")
     config = load_config(args)
+    if args.socket:
+        config = config.replace(commands=dataclasses.replace(config.commands, socket=args.socket))
+    if args.hold:
+        config = config.replace(daemon=dataclasses.replace(config.daemon, on_start="hold"))
     options = RunOptions(controller=args.controller, trajectory=args.trajectory,
                          duration_s=parse_duration(args), lockstep=args.lockstep,
                          interface=args.interface, channel=args.channel, log=args.log)
