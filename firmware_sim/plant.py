@@ -1,9 +1,11 @@
 """The robot the boards drive: eq. (1) integrated with the applied torques.
 
 Wheel angles are integrated alongside the pose from thetadot = B(phi)^T qdot.
-Encoder realism (all off by default): counts-per-revolution quantisation of the
-position, Gaussian noise on the velocity estimate, viscous friction at the
-wheels. Random numbers come from one seeded generator, so runs repeat.
+Friction at the wheels ([plant] viscous and Coulomb, per wheel; see
+:mod:`omr_rt.control.friction`) takes its part of the motor torque. Encoder
+realism (all off by default): counts-per-revolution quantisation of the
+position, Gaussian noise on the velocity estimate. Random numbers come from one
+seeded generator, so runs repeat.
 """
 
 from __future__ import annotations
@@ -13,14 +15,17 @@ import random
 
 from omr_rt.canbus.cansimple import WheelUnits
 from omr_rt.config import FirmwareSimConfig
+from omr_rt.control.friction import WheelFriction, plant_dynamics
 from omr_rt.control.integration import euler_step
 from omr_rt.control.model import RobotModel
 
 
 class Plant:
     def __init__(self, model: RobotModel, units: WheelUnits, cfg: FirmwareSimConfig,
-                 initial_pose=(0.0, 0.0, 0.0), initial_velocity=(0.0, 0.0, 0.0)):
+                 initial_pose=(0.0, 0.0, 0.0), initial_velocity=(0.0, 0.0, 0.0),
+                 friction: WheelFriction = WheelFriction()):
         self.model, self.units, self.cfg = model, units, cfg
+        self.dynamics = plant_dynamics(model, friction)
         self.q = tuple(initial_pose)
         self.qdot = tuple(initial_velocity)
         self.wheel_angles = [0.0, 0.0, 0.0]  # rad at the wheel
@@ -34,11 +39,11 @@ class Plant:
         """Integrate for duration_s in steps of at most plant_step_s (explicit Euler)."""
         steps = max(1, int(math.ceil(duration_s / self.cfg.plant_step_s - 1e-9)))
         dt = duration_s / steps
-        units, b = self.units, self.cfg.viscous_friction_nm_s_per_rad
+        wheel_torque, dynamics = self.units.wheel_torque, self.dynamics
+        tau = tuple(wheel_torque(t) for t in motor_torques)
         for _ in range(steps):
             speeds = self.wheel_speeds()
-            tau = tuple(units.wheel_torque(t) - b * w for t, w in zip(motor_torques, speeds))
-            self.q, self.qdot = euler_step(self.model, self.q, self.qdot, tau, dt)
+            self.q, self.qdot = euler_step(dynamics, self.q, self.qdot, tau, dt)
             for i in range(3):
                 self.wheel_angles[i] += dt * speeds[i]
         self.time_s += duration_s

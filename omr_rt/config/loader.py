@@ -8,7 +8,8 @@ value is type-checked here, and :func:`~omr_rt.config.checks.validate` checks
 the rules across fields. Errors are one line naming the section and key.
 
 Keys that moved to another section (:data:`MOVED`) are still read where they
-were, for one release, with a warning in ``Config.warnings``.
+were, for one release, with a warning in ``Config.warnings``; a key whose
+shape changed on the way is given a function that reshapes the old value.
 """
 
 from __future__ import annotations
@@ -29,8 +30,17 @@ from .schema import SECTIONS, Config
 MAX_BYTES = 1 << 20  # a config is a page of TOML; more is a mistake (or /dev/zero)
 # TOML keys that are Python keywords are spelled without the underscore
 _KEY_ALIASES = {"lambda": "lambda_"}
-# (old section, key) -> new section; the old place is read until the next release
-MOVED = {("firmware_sim", "encoder_period_s"): "boards", ("firmware_sim", "heartbeat_period_s"): "boards"}
+
+
+def _per_wheel(value):
+    """One number for all wheels, as the per-wheel list [v, v, v] that replaced it."""
+    return [value] * 3 if isinstance(value, (int, float)) and not isinstance(value, bool) else value
+
+
+# (old section, key) -> new section, or (new section, reshape of the old value); the old place is
+# read until the next release
+MOVED = {("firmware_sim", "encoder_period_s"): "boards", ("firmware_sim", "heartbeat_period_s"): "boards",
+         ("firmware_sim", "viscous_friction_nm_s_per_rad"): ("plant", _per_wheel)}
 _INTERNAL = ("source", "text", "warnings")
 
 
@@ -83,7 +93,8 @@ def _move_keys(data: dict) -> tuple[dict, list[str]]:
     """Keys found where they used to be, put where they are now; with a warning each."""
     data = {section: dict(table) if isinstance(table, dict) else table for section, table in data.items()}
     warnings = []
-    for (old, key), new in MOVED.items():
+    for (old, key), move in MOVED.items():
+        new, reshape = (move, None) if isinstance(move, str) else move
         table = data.get(old)
         if not isinstance(table, dict) or key not in table:
             continue
@@ -92,8 +103,10 @@ def _move_keys(data: dict) -> tuple[dict, list[str]]:
             continue  # [new] is not a table: the build names it
         if key in target:
             raise ConfigError(f"[{old}] {key} moved to [{new}] {key}; give it once, in [{new}]")
-        target[key] = table.pop(key)
-        warnings.append(f"[{old}] {key} is now [{new}] {key}; the old place is read until the next release")
+        value = table.pop(key)
+        target[key] = reshape(value) if reshape else value
+        shape = f" (read as {target[key]!r})" if reshape else ""
+        warnings.append(f"[{old}] {key} is now [{new}] {key}{shape}; the old place is read until the next release")
     return data, warnings
 
 

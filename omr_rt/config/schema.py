@@ -137,6 +137,8 @@ class PlantOverrides:
     """Parameters of the simulated robot where they differ from [robot].
 
     Unset fields take the [robot] value; set them to study model mismatch.
+    Friction at each wheel (1, 2, 3), which the model (1) and the controller
+    leave out: viscous [N m s/rad] and Coulomb [N m] (:mod:`omr_rt.control.friction`).
     """
 
     mass_kg: float | None = None
@@ -144,6 +146,8 @@ class PlantOverrides:
     body_inertia_kg_m2: float | None = None
     wheel_radius_m: float | None = None
     wheel_distance_m: float | None = None
+    viscous_friction_nm_s_per_rad: Vec3 = (0.0, 0.0, 0.0)
+    coulomb_friction_nm: Vec3 = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -186,7 +190,6 @@ class FirmwareSimConfig:
     lockstep_step_s: float = 0.001  # simulated time per full set of torque commands
     encoder_cpr: int = 0  # counts per motor revolution; 0: no quantisation
     velocity_noise_rev_s: float = 0.0  # std dev of velocity estimate noise
-    viscous_friction_nm_s_per_rad: float = 0.0  # at the wheel
     seed: int = 1
     faults: list[str] = field(default_factory=list)  # fault specs, as firmware-sim --fault (README)
 
@@ -245,8 +248,9 @@ class Config:
     warnings: tuple[str, ...] = ()  # keys read from where they used to be (see loader.MOVED)
 
     def plant_robot(self) -> RobotConfig:
-        """The robot the plant simulates: [robot] with [plant] overrides."""
-        changes = {k: v for k, v in dataclasses.asdict(self.plant).items() if v is not None}
+        """The robot the plant simulates: [robot] with [plant] overrides (friction aside)."""
+        robot_keys = {f.name for f in dataclasses.fields(RobotConfig)}
+        changes = {k: v for k, v in dataclasses.asdict(self.plant).items() if k in robot_keys and v is not None}
         return dataclasses.replace(self.robot, **changes)
 
     def replace(self, **sections) -> "Config":
