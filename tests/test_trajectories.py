@@ -2,14 +2,18 @@ import math
 
 import pytest
 
+from hypothesis import given, settings, strategies as st
+
 from omr_rt.config import ControllerConfig, TrajectoryConfig
+from omr_rt.config.schema import ExcitationConfig
+from omr_rt.control.excitation import Multisine, speed_room
 from omr_rt.errors import TrajectoryError
 from omr_rt.control.trajectories import NAMES, Hold, check_condition_14, make_trajectory
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_analytic_derivatives_match_finite_differences(name):
-    traj = make_trajectory(TrajectoryConfig(), name)
+    traj = make_trajectory(TrajectoryConfig(), name, ControllerConfig())
     h = 1e-5
     for t in (0.0, 1.3, 7.7, 19.1):
         ref = traj.sample(t)
@@ -45,3 +49,41 @@ def test_hold_keeps_the_end_pose():
     end = traj.sample(10.0)
     later = traj.sample(12.5)
     assert later.q == end.q and later.qdot == (0.0, 0.0, 0.0)
+
+
+def test_excitation_starts_and_ends_at_rest_at_its_start_pose():
+    cfg = ExcitationConfig(period_s=30.0, start_pose=(0.1, -0.2, 0.3))
+    traj = make_trajectory(TrajectoryConfig(excitation=cfg), "excitation", ControllerConfig())
+    for t in (0.0, 30.0):
+        ref = traj.sample(t)
+        assert ref.q == pytest.approx((0.1, -0.2, 0.3), abs=1e-12)
+        assert ref.qdot == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)
+    assert max(abs(traj.sample(t).q[0] - 0.1) for t in range(30)) > 0.05  # and moves in between
+
+
+def test_excitation_needs_the_bounds_it_is_sized_from():
+    with pytest.raises(TypeError):
+        make_trajectory(TrajectoryConfig(), "excitation")
+
+
+@settings(max_examples=40, deadline=None)
+@given(lower=st.lists(st.floats(-2.0, -0.05), min_size=3, max_size=3),
+       upper=st.lists(st.floats(0.05, 2.0), min_size=3, max_size=3),
+       delta_share=st.floats(0.01, 0.9), fraction=st.floats(0.05, 1.0), period=st.floats(5.0, 60.0))
+def test_excitation_satisfies_condition_14_by_construction(lower, upper, delta_share, fraction, period):
+    # any bounds and delta with zero inside the dead zone (what the config allows)
+    delta = tuple(delta_share * min(-lo, hi) for lo, hi in zip(lower, upper))
+    controller = ControllerConfig(lower_bounds=tuple(lower), upper_bounds=tuple(upper), delta=delta)
+    traj = Multisine.from_config(ExcitationConfig(period_s=period, velocity_fraction=fraction), controller)
+    room = speed_room(controller)
+    for axis in range(3):
+        assert traj.peak_speed()[axis] == pytest.approx(fraction * room[axis], rel=1e-12)
+    check_condition_14(traj, controller, period, step_s=period / 3000)
+
+
+def test_excitation_uses_most_of_the_room():
+    controller = ControllerConfig()
+    traj = make_trajectory(TrajectoryConfig(), "excitation", controller)
+    peaks = [max(abs(traj.sample(k * 0.01).qdot[i]) for k in range(3001)) for i in range(3)]
+    for peak, room in zip(peaks, speed_room(controller)):
+        assert 0.5 * 0.9 * room < peak <= 0.9 * room  # the bound is a worst case the phases rarely reach

@@ -42,7 +42,7 @@ def rerun(path, config: config_mod.Config | None = None) -> dict:
             model = RobotModel.from_config(config.robot)
             step = ControlStep(WheelOdometry(model, config.simulation.initial_pose),
                                make_controller(kind, model, config.controller), config.daemon.torque_limit_nm)
-            reference = Hold(make_trajectory(config.trajectory, name), config.trajectory.duration_s)
+            reference = Hold(make_trajectory(config.trajectory, name, config.controller), config.trajectory.duration_s)
             feed = LogFeed(log, config)
             units = feed.hw.units
         if topic == RX_TOPIC:

@@ -41,7 +41,7 @@ def setup_from(config: Config, controller=None, trajectory=None, duration=None, 
 
 def simulate(config: Config, setup: SimulationSetup) -> RunRecord:
     """Run the closed loop for setup.duration_s; refuses a reference that breaks (14)."""
-    trajectory = make_trajectory(config.trajectory, setup.trajectory)
+    trajectory = make_trajectory(config.trajectory, setup.trajectory, config.controller)
     check_condition_14(trajectory, config.controller, setup.duration_s)
     controller = make_controller(setup.controller, RobotModel.from_config(config.robot), config.controller)
     plant = plant_dynamics(RobotModel.from_config(config.plant_robot()), WheelFriction.from_config(config.plant))

@@ -17,7 +17,7 @@ def add_subparser(subparsers) -> None:
 def check(config) -> list[str]:
     """All checks beyond loading; returns lines to print (warnings and facts)."""
     t = config.trajectory
-    check_condition_14(make_trajectory(t), config.controller, t.duration_s)
+    check_condition_14(make_trajectory(t, controller=config.controller), config.controller, t.duration_s)
     lines = [f"condition (14) holds for {t.name} over {t.duration_s:g} s"]
     budget = config_mod.budget_of(config)
     warn = "warning: " if budget.load > WARN_LOAD else ""

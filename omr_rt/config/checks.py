@@ -79,8 +79,11 @@ def check_trajectory(config: Config) -> None:
     _one_of("[trajectory] name", t.name, TRAJECTORY_NAMES)
     _positive("[trajectory]", t, ("duration_s",))
     _one_of("[trajectory] at_end", t.at_end, AT_END)
-    for key in ("daisy", "circle", "figure_eight"):
+    for key in ("daisy", "circle", "figure_eight", "excitation"):
         _positive(f"[trajectory.{key}]", getattr(t, key), ("period_s",))
+    if not 0 < t.excitation.velocity_fraction <= 1:
+        raise ConfigError(f"[trajectory.excitation] velocity_fraction must be in (0, 1], "
+                          f"got {t.excitation.velocity_fraction}")
 
 
 def check_simulation(config: Config) -> None:

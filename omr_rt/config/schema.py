@@ -112,6 +112,17 @@ class ConstantConfig:
 
 
 @dataclass(frozen=True)
+class ExcitationConfig:
+    """The identification multisine (:mod:`omr_rt.control.excitation`): it repeats after period_s,
+    its peak speed is velocity_fraction of the room condition (14) leaves; it starts at rest at
+    start_pose [m, m, rad]."""
+
+    period_s: float = 30.0
+    velocity_fraction: float = 0.9
+    start_pose: Vec3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
 class TrajectoryConfig:
     name: str = "daisy"
     duration_s: float = 25.0
@@ -120,6 +131,7 @@ class TrajectoryConfig:
     circle: CircleConfig = field(default_factory=CircleConfig)
     figure_eight: FigureEightConfig = field(default_factory=FigureEightConfig)
     constant: ConstantConfig = field(default_factory=ConstantConfig)
+    excitation: ExcitationConfig = field(default_factory=ExcitationConfig)
 
 
 @dataclass(frozen=True)

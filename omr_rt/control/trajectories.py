@@ -115,12 +115,19 @@ class Hold:
         return Reference(self.inner.sample(self.t_end).q, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
 
 
-NAMES = ("daisy", "circle", "figure_eight", "constant")
+NAMES = ("daisy", "circle", "figure_eight", "constant", "excitation")
 
 
-def make_trajectory(cfg: TrajectoryConfig, name: str | None = None):
-    """The trajectory called ``name`` (default cfg.name) with its parameters from cfg."""
+def make_trajectory(cfg: TrajectoryConfig, name: str | None = None, controller: ControllerConfig | None = None):
+    """The trajectory called ``name`` (default cfg.name) with its parameters from cfg; the excitation
+    is sized from the ``controller`` bounds (condition (14) by construction), which it needs."""
     name = name or cfg.name
+    if name == "excitation":
+        from .excitation import Multisine  # it builds on Reference, defined here
+
+        if controller is None:
+            raise TypeError("the excitation trajectory is sized from the controller's bounds: pass controller")
+        return Multisine.from_config(cfg.excitation, controller)
     if name == "daisy":
         d = cfg.daisy
         return Daisy(d.a_t, d.r_t, d.b_t, d.m, 2.0 * math.pi / d.period_s, d.centre)

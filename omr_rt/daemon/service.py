@@ -69,7 +69,7 @@ class Daemon:
         self.period = 1.0 / d.rate_hz
         self.kind = options.controller or config.controller.kind
         self.trajectory_name = options.trajectory or traj.name
-        trajectory = make_trajectory(traj, self.trajectory_name)
+        trajectory = make_trajectory(traj, self.trajectory_name, config.controller)
         # Proposition 2 needs (14) over the whole reference: refuse before any frame is sent
         check_condition_14(trajectory, config.controller, traj.duration_s)
         self.reference = Hold(trajectory, traj.duration_s)
