@@ -36,3 +36,10 @@ class ControlFault(OmrError):
 
 class LogError(OmrError):
     """An MCAP log could not be written or read."""
+
+
+class IdentificationError(OmrError):
+    """A log cannot identify the model: unreadable, cut short, without the data the fit needs, or
+    not exciting a parameter (exit code 2, bad input)."""
+
+    exit_code = 2

@@ -8,7 +8,7 @@ import sys
 
 from ..errors import OmrError
 
-SUBCOMMANDS = ("simulate", "run", "demo", "replay", "check_config")
+SUBCOMMANDS = ("simulate", "run", "demo", "replay", "check_config", "identify")
 
 
 class _Parser(argparse.ArgumentParser):
