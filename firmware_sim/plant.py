@@ -1,8 +1,8 @@
 """The robot the boards drive: eq. (1) integrated with the applied torques.
 
 Wheel angles are integrated alongside the pose from thetadot = B(phi)^T qdot.
-Friction at the wheels ([plant] viscous and Coulomb, per wheel; see
-:mod:`omr_rt.control.friction`) takes its part of the motor torque. Encoder
+The model's wheel friction ([plant] over [robot]: viscous and Coulomb, per
+wheel; see :mod:`omr_rt.control.friction`) takes its part of the motor torque. Encoder
 realism (all off by default): counts-per-revolution quantisation of the
 position, Gaussian noise on the velocity estimate. Random numbers come from one
 seeded generator, so runs repeat.
@@ -15,17 +15,14 @@ import random
 
 from omr_rt.canbus.cansimple import WheelUnits
 from omr_rt.config import FirmwareSimConfig
-from omr_rt.control.friction import WheelFriction, plant_dynamics
 from omr_rt.control.integration import euler_step
 from omr_rt.control.model import RobotModel
 
 
 class Plant:
     def __init__(self, model: RobotModel, units: WheelUnits, cfg: FirmwareSimConfig,
-                 initial_pose=(0.0, 0.0, 0.0), initial_velocity=(0.0, 0.0, 0.0),
-                 friction: WheelFriction = WheelFriction()):
+                 initial_pose=(0.0, 0.0, 0.0), initial_velocity=(0.0, 0.0, 0.0)):
         self.model, self.units, self.cfg = model, units, cfg
-        self.dynamics = plant_dynamics(model, friction)
         self.q = tuple(initial_pose)
         self.qdot = tuple(initial_velocity)
         self.wheel_angles = [0.0, 0.0, 0.0]  # rad at the wheel
@@ -39,11 +36,11 @@ class Plant:
         """Integrate for duration_s in steps of at most plant_step_s (explicit Euler)."""
         steps = max(1, int(math.ceil(duration_s / self.cfg.plant_step_s - 1e-9)))
         dt = duration_s / steps
-        wheel_torque, dynamics = self.units.wheel_torque, self.dynamics
+        wheel_torque, model = self.units.wheel_torque, self.model
         tau = tuple(wheel_torque(t) for t in motor_torques)
         for _ in range(steps):
             speeds = self.wheel_speeds()
-            self.q, self.qdot = euler_step(dynamics, self.q, self.qdot, tau, dt)
+            self.q, self.qdot = euler_step(model, self.q, self.qdot, tau, dt)
             for i in range(3):
                 self.wheel_angles[i] += dt * speeds[i]
         self.time_s += duration_s

@@ -26,7 +26,6 @@ import can
 from omr_rt.canbus import cansimple as cs
 from omr_rt.canbus.frames import to_message
 from omr_rt.config import Config
-from omr_rt.control.friction import WheelFriction
 from omr_rt.control.model import RobotModel
 from omr_rt.realtime.clocks import LockstepClock, RealtimeClock
 from omr_rt.realtime.setup import set_timer_slack
@@ -50,8 +49,7 @@ class Simulator:
         self.boards = Boards.create(self.node_ids, sim.torque_limit_nm, sim.watchdog_timeout_s)
         units = cs.WheelUnits(config.can.gear_ratio)
         self.plant = Plant(RobotModel.from_config(config.plant_robot()), units, sim,
-                           config.simulation.initial_pose, config.simulation.initial_velocity,
-                           WheelFriction.from_config(config.plant))
+                           config.simulation.initial_pose, config.simulation.initial_velocity)
         self.send_errors = 0
         self.stopping = False
         self.outbox: list = []  # frame records (id, flags, dlc, data) to send at the end of the step

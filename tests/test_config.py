@@ -85,18 +85,19 @@ def test_cli_missing_file_and_bad_number():
     assert result.returncode == 2 and "not a number" in result.stderr
 
 
-def test_plant_friction_per_wheel_is_not_a_robot_parameter():
-    cfg = load("[plant]\nmass_kg = 13.0\nviscous_friction_nm_s_per_rad = [0.004, 0.005, 0.006]\n"
-               "coulomb_friction_nm = [0.01, 0, 0.02]\n")
-    assert cfg.plant.viscous_friction_nm_s_per_rad == (0.004, 0.005, 0.006)
-    assert cfg.plant.coulomb_friction_nm == (0.01, 0.0, 0.02)
-    assert cfg.plant_robot().mass_kg == 13.0 and not hasattr(cfg.plant_robot(), "coulomb_friction_nm")
+def test_friction_is_per_wheel_zero_in_robot_and_overridden_by_plant():
+    cfg = load("[plant]\nmass_kg = 13.0\nviscous_friction_nm_s_per_rad = [0.004, 0.005, 0.006]\n")
+    assert cfg.robot.viscous_friction_nm_s_per_rad == (0.0, 0.0, 0.0)  # the paper's model
+    assert cfg.plant_robot().viscous_friction_nm_s_per_rad == (0.004, 0.005, 0.006)
+    assert cfg.plant_robot().coulomb_friction_nm == (0.0, 0.0, 0.0)  # not overridden: [robot]'s
+    cfg = load("[robot]\ncoulomb_friction_nm = [0.01, 0, 0.02]\n")
+    assert cfg.plant_robot().coulomb_friction_nm == (0.01, 0.0, 0.02)
     assert cfg.warnings == ()
 
 
 def test_moved_viscous_friction_is_read_per_wheel_with_a_warning():
     cfg = load("[firmware_sim]\nviscous_friction_nm_s_per_rad = 0.002\n")
-    assert cfg.plant.viscous_friction_nm_s_per_rad == (0.002, 0.002, 0.002)
+    assert cfg.plant_robot().viscous_friction_nm_s_per_rad == (0.002, 0.002, 0.002)
     (warning,) = cfg.warnings
     assert "[firmware_sim] viscous_friction_nm_s_per_rad is now [plant] viscous_friction_nm_s_per_rad" in warning
     assert "[0.002, 0.002, 0.002]" in warning
@@ -106,7 +107,8 @@ def test_moved_viscous_friction_is_read_per_wheel_with_a_warning():
     ("[firmware_sim]\nviscous_friction_nm_s_per_rad = 0.1\n[plant]\nviscous_friction_nm_s_per_rad = [0.1, 0.1, 0.1]\n",
      "give it once, in [plant]"),
     ("[firmware_sim]\nviscous_friction_nm_s_per_rad = true\n", "expected a list of 3 numbers"),
-    ("[plant]\ncoulomb_friction_nm = [0.1, -0.1, 0.1]\n", "coulomb_friction_nm: must be >= 0 on every wheel, got -0.1 on wheel 2"),
+    ("[plant]\ncoulomb_friction_nm = [0.1, -0.1, 0.1]\n", "[plant] coulomb_friction_nm: must be >= 0 on every wheel, got -0.1 on wheel 2"),
+    ("[robot]\nviscous_friction_nm_s_per_rad = [-1, 0, 0]\n", "[robot] viscous_friction_nm_s_per_rad: must be >= 0"),
     ("[plant]\nviscous_friction_nm_s_per_rad = 0.1\n", "expected a list of 3 numbers"),
 ])
 def test_bad_friction_is_refused_with_one_line(text, message):

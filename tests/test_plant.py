@@ -5,15 +5,15 @@ import statistics
 
 from omr_rt.canbus.cansimple import WheelUnits
 from omr_rt.config import FirmwareSimConfig, RobotConfig
-from omr_rt.control.friction import WheelFriction
 from omr_rt.control.model import RobotModel
 from firmware_sim.plant import Plant
 
 MODEL = RobotModel.from_config(RobotConfig())
 
 
-def spinning(cfg, phidot=1.0, friction=WheelFriction()):
-    return Plant(MODEL, WheelUnits(1.0), cfg, initial_velocity=(0.0, 0.0, phidot), friction=friction)
+def spinning(cfg, phidot=1.0, viscous=(0.0, 0.0, 0.0), coulomb=(0.0, 0.0, 0.0)):
+    model = RobotModel.from_config(RobotConfig(viscous_friction_nm_s_per_rad=viscous, coulomb_friction_nm=coulomb))
+    return Plant(model, WheelUnits(1.0), cfg, initial_velocity=(0.0, 0.0, phidot))
 
 
 def test_defaults_are_exact():
@@ -44,7 +44,7 @@ def test_velocity_noise_has_the_configured_spread_and_repeats():
 
 def test_viscous_friction_slows_a_free_spin():
     b = 0.001  # N m s/rad: a decay rate of about 1.3/s, where 1 ms Euler matches exp() to 0.1 %
-    free, braked = spinning(FirmwareSimConfig()), spinning(FirmwareSimConfig(), friction=WheelFriction((b, b, b)))
+    free, braked = spinning(FirmwareSimConfig()), spinning(FirmwareSimConfig(), viscous=(b, b, b))
     for plant in (free, braked):
         plant.advance((0.0, 0.0, 0.0), 1.0)
     assert free.qdot[2] == 1.0  # no torque, no friction: it spins on
@@ -55,7 +55,7 @@ def test_viscous_friction_slows_a_free_spin():
 
 def test_coulomb_friction_brakes_a_spin_at_a_constant_rate_then_holds_it_near_zero():
     c = 0.01  # N m per wheel: phiddot = -3 (L/r) c / M33 while the wheels turn
-    plant = spinning(FirmwareSimConfig(), friction=WheelFriction(coulomb_nm=(c, c, c)))
+    plant = spinning(FirmwareSimConfig(), coulomb=(c, c, c))
     rate = 3 * (0.287 / 0.0625) * c / MODEL.inertia_diagonal[2]  # about 2.8 rad/s^2
     plant.advance((0.0, 0.0, 0.0), 0.2)
     assert abs(plant.qdot[2] - (1.0 - rate * 0.2)) < 1e-9  # Euler is exact for a constant deceleration
@@ -65,6 +65,6 @@ def test_coulomb_friction_brakes_a_spin_at_a_constant_rate_then_holds_it_near_ze
 
 def test_friction_is_per_wheel():
     b = (0.0, 0.002, 0.0)  # only wheel 2 brakes: the spin picks up a translation
-    plant = spinning(FirmwareSimConfig(), friction=WheelFriction(b))
+    plant = spinning(FirmwareSimConfig(), viscous=b)
     plant.advance((0.0, 0.0, 0.0), 0.1)
     assert plant.qdot[2] < 1.0 and math.hypot(plant.qdot[0], plant.qdot[1]) > 1e-4

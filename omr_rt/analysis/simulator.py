@@ -1,8 +1,8 @@
 """Offline closed-loop simulation: controller + plant dynamics, fixed step.
 
 The plant is :class:`~omr_rt.control.model.RobotModel` with the config's [plant]
-parameters (which may differ from the controller's nominal [robot] ones), and
-the [plant] wheel friction (:mod:`~omr_rt.control.friction`), as firmware-sim's.
+parameters (which may differ from the controller's nominal [robot] ones),
+wheel friction included (:mod:`~omr_rt.control.friction`), as firmware-sim's.
 Explicit Euler at dt (the paper's Simulink ode1 at 1 ms) or classical RK4 with
 the torque held over the step. Pure: no clocks, no files.
 """
@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 from ..config import Config
 from ..control.controllers import make_controller
-from ..control.friction import WheelFriction, plant_dynamics
 from ..control.integration import INTEGRATORS
 from ..control.model import RobotModel, Vec3
 from ..control.trajectories import check_condition_14, make_trajectory
@@ -44,7 +43,7 @@ def simulate(config: Config, setup: SimulationSetup) -> RunRecord:
     trajectory = make_trajectory(config.trajectory, setup.trajectory, config.controller)
     check_condition_14(trajectory, config.controller, setup.duration_s)
     controller = make_controller(setup.controller, RobotModel.from_config(config.robot), config.controller)
-    plant = plant_dynamics(RobotModel.from_config(config.plant_robot()), WheelFriction.from_config(config.plant))
+    plant = RobotModel.from_config(config.plant_robot())
     step = INTEGRATORS[setup.integrator]
     dt = setup.dt_s
     q: Vec3 = config.simulation.initial_pose

@@ -40,10 +40,10 @@ def check_robot(config: Config) -> None:
     for name, robot in (("robot", config.robot), ("plant", config.plant_robot())):
         _positive(f"[{name}]", robot, ("mass_kg", "wheel_inertia_kg_m2", "body_inertia_kg_m2", "wheel_radius_m",
                                        "wheel_distance_m"))
-    for key in ("viscous_friction_nm_s_per_rad", "coulomb_friction_nm"):
-        for wheel, value in enumerate(getattr(config.plant, key), 1):
-            if value < 0:
-                raise ConfigError(f"[plant] {key}: must be >= 0 on every wheel, got {value!r} on wheel {wheel}")
+        for key in ("viscous_friction_nm_s_per_rad", "coulomb_friction_nm"):
+            for wheel, value in enumerate(getattr(robot, key), 1):
+                if value < 0:
+                    raise ConfigError(f"[{name}] {key}: must be >= 0 on every wheel, got {value!r} on wheel {wheel}")
     angles = sorted(a % 360.0 for a in config.robot.wheel_angles_deg)
     gaps = [angles[1] - angles[0], angles[2] - angles[1], 360.0 - angles[2] + angles[0]]
     if any(abs(g - 120.0) > 1e-6 for g in gaps):

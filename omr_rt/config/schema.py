@@ -31,6 +31,10 @@ class RobotConfig:
     corresponds to [30, -90, 150] deg, i.e. Table 1's delta_1 = pi/6 and
     delta_2 = pi/3 = pi/2 - delta_1. M and C of eq. (2) hold for three wheels
     120 deg apart, which :func:`validate` enforces.
+
+    Wheel friction per wheel (1, 2, 3), viscous [N m s/rad] and Coulomb [N m]
+    (:mod:`omr_rt.control.friction`), is zero as in the paper; given (say by
+    ``omr-rt identify --write-config``), the controller cancels it.
     """
 
     mass_kg: float = 11.83
@@ -39,6 +43,8 @@ class RobotConfig:
     wheel_radius_m: float = 0.0625
     wheel_distance_m: float = 0.287
     wheel_angles_deg: Vec3 = (30.0, -90.0, 150.0)
+    viscous_friction_nm_s_per_rad: Vec3 = (0.0, 0.0, 0.0)
+    coulomb_friction_nm: Vec3 = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -148,9 +154,8 @@ class SimulationConfig:
 class PlantOverrides:
     """Parameters of the simulated robot where they differ from [robot].
 
-    Unset fields take the [robot] value; set them to study model mismatch.
-    Friction at each wheel (1, 2, 3), which the model (1) and the controller
-    leave out: viscous [N m s/rad] and Coulomb [N m] (:mod:`omr_rt.control.friction`).
+    Unset fields take the [robot] value; set them to study model mismatch (a
+    payload, friction the controller's model leaves out).
     """
 
     mass_kg: float | None = None
@@ -158,8 +163,8 @@ class PlantOverrides:
     body_inertia_kg_m2: float | None = None
     wheel_radius_m: float | None = None
     wheel_distance_m: float | None = None
-    viscous_friction_nm_s_per_rad: Vec3 = (0.0, 0.0, 0.0)
-    coulomb_friction_nm: Vec3 = (0.0, 0.0, 0.0)
+    viscous_friction_nm_s_per_rad: Vec3 | None = None
+    coulomb_friction_nm: Vec3 | None = None
 
 
 @dataclass(frozen=True)
@@ -260,9 +265,8 @@ class Config:
     warnings: tuple[str, ...] = ()  # keys read from where they used to be (see loader.MOVED)
 
     def plant_robot(self) -> RobotConfig:
-        """The robot the plant simulates: [robot] with [plant] overrides (friction aside)."""
-        robot_keys = {f.name for f in dataclasses.fields(RobotConfig)}
-        changes = {k: v for k, v in dataclasses.asdict(self.plant).items() if k in robot_keys and v is not None}
+        """The robot the plant simulates: [robot] with [plant] overrides."""
+        changes = {k: v for k, v in dataclasses.asdict(self.plant).items() if v is not None}
         return dataclasses.replace(self.robot, **changes)
 
     def replace(self, **sections) -> "Config":

@@ -33,7 +33,12 @@ class ControlOutput(NamedTuple):
 
 @dataclass(frozen=True)
 class ComputedTorque:
-    """tau_CT = B^-1 [M (qddot_d - kD e_dot - kP e) + C qdot], eq. (8)."""
+    """tau_CT = B^-1 [M (qddot_d - kD e_dot - kP e) + C qdot], eq. (8), + tau_f(thetadot).
+
+    The model's wheel friction (zero unless [robot] gives it, as in the paper) is
+    cancelled as the rest of eq. (1) is: with the model exact, the closed loop is
+    still (9), and with tau_LV (23).
+    """
 
     model: RobotModel
     kp: Vec3
@@ -60,7 +65,11 @@ class ComputedTorque:
         model = self.model
         mx, my, mp = model.inertia_diagonal
         cx, cy, cp = model.coriolis_force(qdot)
-        return model.wheel_torques(q[2], (mx * z[0] + cx, my * z[1] + cy, mp * z[2] + cp))
+        tau = model.wheel_torques(q[2], (mx * z[0] + cx, my * z[1] + cy, mp * z[2] + cp))
+        if model.friction.any:
+            f = model.friction_torques(q[2], qdot)
+            return (tau[0] + f[0], tau[1] + f[1], tau[2] + f[2])
+        return tau
 
     def update(self, q: Vec3, qdot: Vec3, ref: Reference) -> ControlOutput:
         tau = self.computed_torque(q, qdot, self.tracking_acceleration(q, qdot, ref))

@@ -9,6 +9,10 @@ Conventions: q = (x_w [m], y_w [m], phi_w [rad]) in the world frame; qdot in
 m/s and rad/s; tau = wheel torques [N m] of wheels 1, 2, 3; thetadot = wheel
 speeds [rad/s].
 
+Wheel friction (:mod:`~omr_rt.control.friction`), zero unless configured (the
+paper's model has none), takes its part of the torque:
+M qddot + C qdot = B (tau - tau_f(thetadot)).
+
 The input matrix (2) is B(phi) = blkdiag(Rot(phi), 1) B0 with B0 = B(0), whose
 column i is (cos beta_i, sin beta_i, L) / r for the wheel's push direction
 beta_i. The printed eq. (2) has four entries L/r in row 3; B is 3x3, so row 3
@@ -21,6 +25,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
+
+from .friction import WheelFriction
 
 if TYPE_CHECKING:  # the config layer sits above this one: types only
     from ..config.schema import RobotConfig
@@ -84,6 +90,7 @@ class RobotModel:
     input_matrix_body_inverse: Mat3  # B0^-1
     inertia_diagonal: Vec3  # diagonal of M, eq. (2)
     coriolis_coefficient: float  # 3 J / (2 r^2), eq. (2)
+    friction: WheelFriction = WheelFriction()
 
     @classmethod
     def from_config(cls, robot: RobotConfig) -> "RobotModel":
@@ -106,6 +113,8 @@ class RobotModel:
             input_matrix_body_inverse=_inverse3(b0),
             inertia_diagonal=(translational, translational, rotational),
             coriolis_coefficient=3.0 * J / (2.0 * r * r),
+            friction=WheelFriction(tuple(robot.viscous_friction_nm_s_per_rad),  # type: ignore[arg-type]
+                                   tuple(robot.coulomb_friction_nm)),
         )
 
     # -- matrices of eq. (2), for tests, plots and the numpy reference ---------
@@ -148,8 +157,15 @@ class RobotModel:
         """B(phi)^-1 force: the wheel torques [N m] that produce ``force``. Real-time safe."""
         return _matvec(self.input_matrix_body_inverse, rotate(-phi, force))
 
+    def friction_torques(self, phi: float, qdot: Vec3) -> Vec3:
+        """tau_f(thetadot) [N m] at the wheels' speeds B(phi)^T qdot. Real-time safe."""
+        return self.friction.torques(self.wheel_speeds(phi, qdot))
+
     def forward_dynamics(self, q: Vec3, qdot: Vec3, tau: Vec3) -> Vec3:
-        """qddot = M^-1 (B tau - C qdot), from eq. (1). Real-time safe."""
+        """qddot = M^-1 (B (tau - tau_f) - C qdot), from eq. (1). Real-time safe."""
+        if self.friction.any:
+            f = self.friction_torques(q[2], qdot)
+            tau = (tau[0] - f[0], tau[1] - f[1], tau[2] - f[2])
         fx, fy, fp = self.generalized_force(q[2], tau)
         k = self.coriolis_coefficient * qdot[2]
         mx, my, mp = self.inertia_diagonal

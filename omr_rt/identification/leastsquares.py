@@ -92,8 +92,10 @@ def solve(A: np.ndarray, u: np.ndarray, overlap: float = 1.0) -> Fit:
     condition = float(s[0] / s[-1]) if s[-1] > 0 else math.inf
     if not condition <= MAX_CONDITION:
         weakest = int(np.argmax(np.abs(Vt[-1])))
-        raise IdentificationError(f"{parameter_label(weakest)} is not excited: the regressor is nearly "
-                                  f"dependent (condition number {condition:.3g} > {MAX_CONDITION:.0e})")
+        raise IdentificationError(f"{parameter_label(weakest)} is not excited: its regressor is nearly a "
+                                  f"combination of the others' (condition number {condition:.3g} > "
+                                  f"{MAX_CONDITION:.0e}); record a run that excites it (omr-rt run "
+                                  "--trajectory excitation)")
     scaled_theta = Vt.T @ ((U.T @ u) / s)
     theta = scaled_theta / norms
     prediction = A @ theta

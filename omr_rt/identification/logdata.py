@@ -100,8 +100,8 @@ def read_run(path: str | Path) -> RunData:
             torques[wheel].append((msg["timestamp"], cs.TORQUE_LAYOUT.unpack_from(data)[0]))
     where = f"{log.path}"
     if not log.finished:
-        raise IdentificationError(f"{where}: the file is cut short ({log.status()}); a fit needs the whole "
-                                  "run: how it ended (a fault, a crash) is in the part that is missing")
+        raise IdentificationError(f"{where}: {log.status()}; a fit needs the whole run: how it ended "
+                                  "(a fault, a crash) is in the part that is missing")
     if config is None:
         raise IdentificationError(f"{where}: no CAN frames (/can/rx, /can/tx): a log of omr-rt run is needed")
     if not all(torques):

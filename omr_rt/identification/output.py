@@ -1,10 +1,11 @@
 """What ``omr-rt identify`` reports: the JSON object, the text table and the [robot] TOML.
 
-Keys are the config's: ``mass_kg``, ``body_inertia_kg_m2``, ``wheel_inertia_kg_m2``
-of [robot], ``viscous_friction_nm_s_per_rad`` and ``coulomb_friction_nm`` of
-[plant] (per wheel: ``value`` [b1, b2, b3], ``ci95`` [[low1, low2, low3],
-[high1, high2, high3]]), and ``torque_delay_s``, each {"value", "ci95"}. Pure:
-an :class:`~omr_rt.identification.identify.Identification` in, text and dicts out.
+Keys are the config's: ``mass_kg``, ``body_inertia_kg_m2``, ``wheel_inertia_kg_m2``,
+``viscous_friction_nm_s_per_rad`` and ``coulomb_friction_nm`` of [robot] (which
+[plant] overrides; per wheel: ``value`` [b1, b2, b3], ``ci95`` [[low1, low2,
+low3], [high1, high2, high3]]), and ``torque_delay_s``, each {"value", "ci95"}.
+Pure: an :class:`~omr_rt.identification.identify.Identification` in, text and
+dicts out.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from .regressor import PARAMETERS
 
 ROBOT_KEYS = ("mass_kg", "body_inertia_kg_m2", "wheel_inertia_kg_m2")
 FRICTION_KEYS = ("viscous_friction_nm_s_per_rad", "coulomb_friction_nm")
+GEOMETRY_KEYS = ("wheel_radius_m", "wheel_distance_m", "wheel_angles_deg")
 
 
 def _indices(name: str) -> list[int]:
@@ -58,7 +60,11 @@ def format_table(result: Identification) -> str:
     for j, (name, wheel, unit) in enumerate(PARAMETERS):
         label = name if wheel is None else f"{name} [{wheel + 1}]"
         nominal = getattr(robot, name, None)
-        change = f"{nominal:>10.4g} {100 * (fit.values[j] / nominal - 1):+5.1f} %" if nominal else ""
+        if nominal is not None and wheel is not None:
+            nominal = nominal[wheel]
+        change = "" if nominal is None else f"{nominal:>10.4g}"
+        if nominal:
+            change += f" {100 * (fit.values[j] / nominal - 1):+5.1f} %"
         lines.append(f"{label:44} {fit.values[j]:>12.5g} [{fit.low[j]:>12.5g}, {fit.high[j]:>12.5g}] {change}")
     reg = result.regression
     lines.append(f"residual {result.residual_nm:.3g} N m RMS ({fit.relative_residual:.2%} of the torques), "
@@ -69,25 +75,30 @@ def format_table(result: Identification) -> str:
 
 
 def robot_toml(result: Identification) -> str:
-    """A [robot] section the daemon and the simulator take as it is: the identified mass and
-    inertias, the geometry the fit took as known; the friction as comments (the model of eq. (1)
-    has none; [plant] takes it, to simulate the robot as identified)."""
+    """A [robot] section the daemon and the simulator take as it is: the identified mass,
+    inertias and wheel friction (which the controller then cancels), and the geometry the fit
+    took as known; the 95 % intervals as comments."""
     fit, robot = result.fit, result.robot
-    values = dict(zip((n for n, _, _ in PARAMETERS), fit.values))
     params = parameters(result)
 
+    def number(x) -> str:
+        return repr(float(x))
+
     def vector(v) -> str:
-        return "[" + ", ".join(repr(float(x)) for x in v) + "]"
+        return "[" + ", ".join(number(x) for x in v) + "]"
 
     lines = [f"# identified by omr-rt identify from {', '.join(result.runs)}",
              f"# residual {result.residual_nm:.3g} N m RMS, condition number {fit.condition_number:.3g}",
              "[robot]"]
-    for key in ROBOT_KEYS:
-        low, high = params[key]["ci95"]
-        lines.append(f"{key} = {float(values[key])!r}  # 95 %: [{low:.6g}, {high:.6g}]")
-    lines += [f"wheel_radius_m = {robot.wheel_radius_m!r}", f"wheel_distance_m = {robot.wheel_distance_m!r}",
-              f"wheel_angles_deg = {vector(robot.wheel_angles_deg)}",
-              "# wheel friction, which the model (1) leaves out; [plant] simulates it:"]
-    for key in FRICTION_KEYS:
-        lines.append(f"# {key} = {vector(np.asarray(params[key]['value']))}")
+    for key in ROBOT_KEYS + FRICTION_KEYS:
+        value, (low, high) = params[key]["value"], params[key]["ci95"]
+        if key in FRICTION_KEYS:  # a friction estimate below zero is zero within its interval (the config
+            value = [max(0.0, v) for v in value]  # refuses a negative one)
+            short = lambda v: "[" + ", ".join(f"{x:.4g}" for x in v) + "]"  # noqa: E731
+            text, interval = vector(value), f"[{short(low)}, {short(high)}]"
+        else:
+            text, interval = number(value), f"[{low:.6g}, {high:.6g}]"
+        lines.append(f"{key} = {text}  # 95 %: {interval}")
+    lines += [f"{key} = {vector(getattr(robot, key)) if key == 'wheel_angles_deg' else number(getattr(robot, key))}"
+              for key in GEOMETRY_KEYS]
     return "\n".join(lines) + "\n"
