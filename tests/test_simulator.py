@@ -105,3 +105,20 @@ def test_summary_over_blocks_equals_summary_at_once():
             sl = slice(start, start + block)
             acc.add(rec.t[sl], rec.q[sl], rec.qdot[sl], rec.q_d[sl], rec.tau[sl])
         assert acc.result() == whole
+
+
+@pytest.mark.parametrize("kind", ["bv", "ct"])
+def test_known_friction_is_cancelled_and_unknown_friction_costs_tracking(kind):
+    friction = "viscous_friction_nm_s_per_rad = [0.004, 0.005, 0.006]\ncoulomb_friction_nm = [0.002, 0.003, 0.0025]\n"
+    frictionless = config_mod.load_string("")
+    known = config_mod.load_string("[robot]\n" + friction)  # the controller's model has it: eq. (8) cancels it
+    unknown = config_mod.load_string("[plant]\n" + friction)  # only the plant has it
+    setup = setup_from(frictionless, kind, duration=10.0)
+    runs = {name: simulate(cfg, setup) for name, cfg in
+            (("frictionless", frictionless), ("known", known), ("unknown", unknown))}
+    # with the friction known the closed loop is (9) / (23) again: the same motion, only more torque
+    assert abs(runs["known"].q - runs["frictionless"].q).max() < 1e-9
+    assert abs(runs["known"].tau - runs["frictionless"].tau).max() > 1e-3
+    late = runs["unknown"].t > 5.0  # once converged: the error friction leaves, mostly in phi
+    assert abs(runs["unknown"].q - runs["unknown"].q_d)[late].max() > 0.02
+    assert abs(runs["known"].q - runs["known"].q_d)[late].max() < 1e-3

@@ -10,10 +10,10 @@ One streaming pass over /can/rx and /can/tx (:class:`~omr_rt.logs.reader.McapLog
   not know: keep commands below it).
 
 Times: the boards sample at a steady period, so the samples of the first
-wheel are put on a regular grid: in lockstep, j steps of [firmware_sim]
-lockstep_step_s (simulated time stands still between steps); in real time,
-whole [boards] encoder periods between samples, counted from the wheels' turn
-(:func:`sample_clock`), since the bus stamps add a varying reception delay. Where boards report at their own moments, each
+wheel are put on a regular grid of whole periods (:func:`sample_clock`): of
+[firmware_sim] lockstep_step_s in lockstep (whose stamps are wall time, while
+simulated time stands still between steps), else of [boards] encoder_period_s
+(the bus stamps add a varying reception delay). Where boards report at their own moments, each
 wheel's estimates are interpolated to the first wheel's stamps. A torque is in
 force from the sample before it was sent (by stamp order), as firmware-sim
 applies it: the step the boards take next; a board that applies it on arrival
@@ -34,7 +34,7 @@ import numpy as np
 from .. import config as config_mod
 from ..canbus import cansimple as cs
 from ..errors import IdentificationError, OmrError
-from ..logs.layout import RX_TOPIC, TX_TOPIC, RunInfo
+from ..logs.layout import RX_TOPIC, TIMING_TOPIC, TX_TOPIC, RunInfo
 from ..logs.reader import McapLog
 
 _ENCODER, _TORQUE = cs.EncoderEstimates.CMD, cs.SetInputTorque.CMD
@@ -81,11 +81,16 @@ def read_run(path: str | Path) -> RunData:
         raise IdentificationError(str(exc)) from exc
     encoders: list[list] = [[], [], []]  # (stamp, pos_rev, vel_rev_s) per wheel
     torques: list[list] = [[], [], []]  # (stamp, motor torque)
+    ticks: list[int] = []  # of the control loop's timing records, in file order
+    ticks_before: list[int] = []  # per estimate of the first wheel: how many timing records preceded it
     wheel_of = config = None
-    for topic, _, msg in log.messages(topics=[RX_TOPIC, TX_TOPIC]):
+    for topic, _, msg in log.messages(topics=[RX_TOPIC, TX_TOPIC, TIMING_TOPIC]):
         if wheel_of is None:  # the metadata precedes every message
             config = _stored_config(log)
             wheel_of = {node: i for i, node in enumerate(config.can.node_ids)}
+        if topic == TIMING_TOPIC:
+            ticks.append(msg["tick"])
+            continue
         if msg["is_rtr"] or msg["is_error"] or msg["is_extended"]:
             continue
         node, cmd = cs.split_id(msg["id"])
@@ -96,6 +101,8 @@ def read_run(path: str | Path) -> RunData:
         if topic == RX_TOPIC and cmd == _ENCODER and len(data) >= 8:
             pos, vel = cs.ENCODER_LAYOUT.unpack_from(data)
             encoders[wheel].append((msg["timestamp"], pos, vel))
+            if wheel == 0:
+                ticks_before.append(len(ticks))
         elif topic == TX_TOPIC and cmd == _TORQUE and len(data) >= 4:
             torques[wheel].append((msg["timestamp"], cs.TORQUE_LAYOUT.unpack_from(data)[0]))
     where = f"{log.path}"
@@ -115,19 +122,20 @@ def read_run(path: str | Path) -> RunData:
     units = cs.WheelUnits(config.can.gear_ratio)
     enc = [np.array(e, dtype=float) for e in encoders]
     stamps = enc[0][:, 0]
-    if lockstep:
-        period = config.firmware_sim.lockstep_step_s
-        times = (np.arange(len(stamps)) + 1.0) * period  # after each step
-    else:
-        period = config.boards.encoder_period_s
-        if not period > 0:
-            raise IdentificationError(f"{where}: [boards] encoder_period_s is 0: the fit needs cyclic estimates")
+    period = config.firmware_sim.lockstep_step_s if lockstep else config.boards.encoder_period_s
+    if not period > 0:
+        raise IdentificationError(f"{where}: [boards] encoder_period_s is 0: the fit needs cyclic estimates")
     # the other wheels' estimates at the first wheel's (the same frames' batch on firmware-sim)
     angles = np.stack([units.wheel_angle(np.interp(stamps, e[:, 0], e[:, 1])) for e in enc], axis=1)
     speeds = np.stack([units.wheel_speed(np.interp(stamps, e[:, 0], e[:, 2])) for e in enc], axis=1)
-    if not lockstep:
+    if lockstep:
+        times = lockstep_clock(np.array(ticks_before), np.array(ticks), period)
+    else:
         times = sample_clock(stamps, angles, speeds, period)
-    inside = (stamps >= max(e[0, 0] for e in enc)) & (stamps <= min(e[-1, 0] for e in enc))
+    inside = (stamps >= max(e[0, 0] for e in enc)) & (stamps <= min(e[-1, 0] for e in enc)) & np.isfinite(times)
+    if inside.sum() < 2:
+        raise IdentificationError(f"{where}: no control loop ran (no /omr/timing records with estimates)")
+    stamps, times, angles, speeds = stamps[inside], times[inside], angles[inside], speeds[inside]
     # a torque is in force from the sample before it was sent: the step the boards take with it
     torque_stamps = [np.array([s for s, _ in t]) for t in torques]
     torque_times = []
@@ -135,27 +143,47 @@ def read_run(path: str | Path) -> RunData:
         before = np.searchsorted(stamps, sent, side="right") - 1
         torque_times.append(np.where(before < 0, times[0] - 1.0, times[np.clip(before, 0, None)]))
     torque_values = [units.wheel_torque(np.array([v for _, v in t])) for t in torques]
-    return RunData(str(log.path), config, info, lockstep, times[inside], angles[inside], speeds[inside],
-                   torque_times, torque_values, period, stamps[inside], torque_stamps)
+    return RunData(str(log.path), config, info, lockstep, times, angles, speeds, torque_times, torque_values,
+                   period, stamps, torque_stamps)
+
+
+def lockstep_clock(ticks_before: np.ndarray, ticks: np.ndarray, step_s: float) -> np.ndarray:
+    """Lockstep: sample k is at the simulated time of the control tick that read it [s], NaN for
+    samples outside the control loop (arming, stopping).
+
+    A tick's records are logged together: the estimates it read, the torques it sent, its timing
+    record (``tick``); a logger that fell behind drops a tick's records whole, and the tick numbers
+    show the gap. The estimate read by tick n is the last before n's timing record.
+    """
+    times = np.full(len(ticks_before), np.nan)
+    last = np.append(ticks_before[1:] > ticks_before[:-1], True)  # the last estimate before a record
+    valid = last & (ticks_before < len(ticks))
+    times[valid] = ticks[ticks_before[valid]] * step_s
+    return times
 
 
 def sample_clock(stamps: np.ndarray, wheel_angles: np.ndarray, wheel_speeds: np.ndarray,
                  period_s: float) -> np.ndarray:
-    """The times [s] at which a board sampled: a whole number of periods between samples.
+    """Real time: the times [s] at which a board sampled, a whole number of periods apart.
 
-    A board samples at a steady period (its own clock; firmware-sim's ticks of
-    simulated time); the bus stamps add a reception delay that varies (a late
-    or stalled firmware-sim tick: up to many periods). The wheels' own motion
-    says how long an interval took: Delta theta = dt thetadot_mean, so the
-    number of periods is round(Delta theta . w / (period |w|^2)) with w the mean
-    of the interval's end speeds, where the wheels turn; where they stand
-    still, the stamps' difference rounded to whole periods (at least one).
+    A board samples at a steady period (its own clock; firmware-sim's ticks); the
+    bus stamps add a reception delay that varies (a late or stalled firmware-sim
+    tick: up to many periods). The wheels' own motion says how long an interval
+    took: Delta theta = dt thetadot_mean, so the number of periods is
+    Delta theta . w / (period |w|^2), w the mean of the interval's end speeds,
+    where the wheels turn and that count is within 0.2 of a whole number (an
+    encoder's coarse counts make it not); elsewhere, the stamps' difference
+    rounded to whole periods (at least one). Counting catches the samples a
+    log lacks, too.
     """
     dtheta = np.diff(wheel_angles, axis=0)
     mean_speed = 0.5 * (wheel_speeds[1:] + wheel_speeds[:-1])
     speed2 = (mean_speed ** 2).sum(axis=1)
-    turning = speed2 > MOTION_FLOOR_RAD_S ** 2 * 1e4  # above 0.1 rad/s: a period's turn is well resolved
-    by_motion = np.round((dtheta * mean_speed).sum(axis=1) / np.where(turning, speed2, 1.0) / period_s)
+    turning = speed2 > (100 * MOTION_FLOOR_RAD_S) ** 2
+    by_motion = (dtheta * mean_speed).sum(axis=1) / np.where(turning, speed2, 1.0) / period_s
+    counted = np.round(by_motion)
+    # a whole number of periods, unless the position is too coarse (an encoder's counts) to say
+    trusted = turning & (counted >= 1) & (np.abs(by_motion - counted) < 0.2)
     by_stamps = np.maximum(1.0, np.round(np.diff(stamps) / period_s))
-    periods = np.where(turning & (by_motion >= 1), by_motion, by_stamps)
+    periods = np.where(trusted, counted, by_stamps)
     return np.concatenate([[0.0], np.cumsum(periods)]) * period_s
