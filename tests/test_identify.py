@@ -7,6 +7,7 @@ better with the identified [robot] than with the nominal one. Bad input gets
 one line and exit 2.
 """
 
+import json
 import math
 
 import numpy as np
@@ -14,6 +15,7 @@ import pytest
 
 from omr_rt import config as config_mod
 from omr_rt.cli.main import main
+from omr_rt.identification.filtering import overlap_factor
 from omr_rt.identification.identify import WINDOW_S, hop_of, regression_of
 from omr_rt.identification.leastsquares import robust_solve
 from omr_rt.identification.logdata import read_run
@@ -74,12 +76,13 @@ def identify(capsys, *args):
 def identified(capsys, log, *args):
     code, out, err = identify(capsys, log, "--json", *args)
     assert code == 0, err
-    import json
-
     return json.loads(out)
 
 
 def assert_recovers_the_plant(result):
+    errors = {k: np.round(100 * (np.divide(result[k]["value"], v) - 1), 4).tolist() for k, v in PLANT.items()}
+    print(f"identified, error [%]: {errors}; left out {result['left_out']} of "
+          f"{result['equations'] + result['left_out']} equations")
     for key in ("mass_kg", "body_inertia_kg_m2", "wheel_inertia_kg_m2"):
         assert result[key]["value"] == pytest.approx(PLANT[key], rel=0.03), key
         low, high = result[key]["ci95"]
@@ -119,11 +122,14 @@ def test_a_table_a_plot_and_a_robot_section_the_daemon_takes(capsys, lockstep_lo
     assert main(["check-config", str(tmp_path / "robot.toml")]) == 0
 
 
-def rms_tracking_error(log, after_s=5.0):
-    """RMS of q - q_d over the run after ``after_s`` (once the start, the same for both, has settled)."""
-    errors = np.array([np.subtract(m["q"], m["q_d"]) for _, _, m in McapLog(log).messages(topics=[STATE_TOPIC])
-                       if m["t"] >= after_s])
-    return np.sqrt((errors ** 2).mean(axis=0))
+def tracking_errors(log, after_s=5.0):
+    """{control step: q - q_d} of a run after ``after_s`` (once the start, the same for both, has settled)."""
+    return {round(m["t"] * 1000): np.subtract(m["q"], m["q_d"])
+            for _, _, m in McapLog(log).messages(topics=[STATE_TOPIC]) if m["t"] >= after_s}
+
+
+def rms_over(errors, steps):
+    return np.sqrt(np.mean([errors[k] ** 2 for k in steps], axis=0))
 
 
 def test_the_identified_robot_tracks_the_daisy_better(capsys, runs, lockstep_log, tmp_path):
@@ -135,7 +141,12 @@ def test_the_identified_robot_tracks_the_daisy_better(capsys, runs, lockstep_log
     start = "[simulation]\ninitial_pose = [0.84, 0.5, 1.0]\n"  # q_d(0) of eq. (41)
     nominal = record(tmp_path, "nominal", MISMATCH + start, duration=25)
     better = record(tmp_path, "identified", MISMATCH + start + robot, duration=25)
-    before, after = rms_tracking_error(nominal), rms_tracking_error(better)
+    # in lockstep the loop may outrun its logger on a loaded machine, which then drops whole steps:
+    # compare the steps both logs hold
+    errors_before, errors_after = tracking_errors(nominal), tracking_errors(better)
+    steps = sorted(errors_before.keys() & errors_after.keys())
+    assert len(steps) > 2000
+    before, after = rms_over(errors_before, steps), rms_over(errors_after, steps)
     print(f"RMS tracking error (x, y, phi): nominal {before}, identified {after}")
     assert np.all(after < 0.2 * before), (before, after)
     assert before[2] > 0.01  # the friction the nominal model leaves out: phi lags by centiradians
@@ -196,6 +207,7 @@ def test_a_run_without_rotation_does_not_excite_the_inertias(capsys, runs):
     assert "is not excited" in err and ("wheel_inertia" in err or "body_inertia" in err), err
 
 
+@pytest.mark.slow
 def test_noisy_encoders_widen_the_intervals_which_still_cover_the_truth(capsys, runs):
     """Velocity noise and counts (0.005 rev/s, 8192 cpr) on the same 30 s: the mass and the friction
     are still found, each within its interval; the inertias are not pinned down and are refused."""
@@ -206,8 +218,6 @@ def test_noisy_encoders_widen_the_intervals_which_still_cover_the_truth(capsys, 
     run = read_run(noisy)
     geometry = Geometry.from_model(RobotModel.from_config(run.config.robot))
     A, u, _, _ = regression_of(run, geometry)
-    from omr_rt.identification.filtering import overlap_factor
-
     fit = robust_solve(A.reshape(-1, A.shape[-1]), u.reshape(-1), 3, overlap_factor(hop_of(run, WINDOW_S)))
     truth = [PLANT["mass_kg"], PLANT["body_inertia_kg_m2"], PLANT["wheel_inertia_kg_m2"],
              *PLANT["viscous_friction_nm_s_per_rad"], *PLANT["coulomb_friction_nm"], 0.0]
