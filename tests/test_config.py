@@ -107,7 +107,8 @@ def test_moved_viscous_friction_is_read_per_wheel_with_a_warning():
     ("[firmware_sim]\nviscous_friction_nm_s_per_rad = 0.1\n[plant]\nviscous_friction_nm_s_per_rad = [0.1, 0.1, 0.1]\n",
      "give it once, in [plant]"),
     ("[firmware_sim]\nviscous_friction_nm_s_per_rad = true\n", "expected a list of 3 numbers"),
-    ("[plant]\ncoulomb_friction_nm = [0.1, -0.1, 0.1]\n", "[plant] coulomb_friction_nm: must be >= 0 on every wheel, got -0.1 on wheel 2"),
+    ("[plant]\ncoulomb_friction_nm = [0.1, -0.1, 0.1]\n",
+     "[plant] coulomb_friction_nm: must be >= 0 on every wheel, got -0.1 on wheel 2"),
     ("[robot]\nviscous_friction_nm_s_per_rad = [-1, 0, 0]\n", "[robot] viscous_friction_nm_s_per_rad: must be >= 0"),
     ("[plant]\nviscous_friction_nm_s_per_rad = 0.1\n", "expected a list of 3 numbers"),
 ])

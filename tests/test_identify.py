@@ -41,9 +41,11 @@ def record(folder, name, extra, *args, lockstep=True, duration=30):
     channel, log = f"id{name}", folder / f"{name}.mcap"
     sim = ProcessSim(channel, cfg, lockstep=lockstep)
     flags = ["--lockstep"] if lockstep else []
-    code, summary, err = finish(start_daemon(channel, cfg, *flags, "--duration", duration, *args, log=log))
-    sim.stop()
-    assert code == 0, (err, summary and summary["exit_reason"])
+    try:
+        code, summary, err = finish(start_daemon(channel, cfg, *flags, "--duration", duration, *args, log=log))
+        assert code == 0, (err, summary and summary["exit_reason"])
+    finally:
+        sim.stop()
     return log
 
 

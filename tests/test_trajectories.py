@@ -1,9 +1,11 @@
+import json
 import math
 
 import pytest
 
 from hypothesis import given, settings, strategies as st
 
+from omr_rt.cli.main import main
 from omr_rt.config import ControllerConfig, TrajectoryConfig
 from omr_rt.config.schema import ExcitationConfig
 from omr_rt.control.excitation import Multisine, speed_room
@@ -87,3 +89,14 @@ def test_excitation_uses_most_of_the_room():
     peaks = [max(abs(traj.sample(k * 0.01).qdot[i]) for k in range(3001)) for i in range(3)]
     for peak, room in zip(peaks, speed_room(controller)):
         assert 0.5 * 0.9 * room < peak <= 0.9 * room  # the bound is a worst case the phases rarely reach
+
+
+def test_simulate_and_check_config_take_the_excitation(capsys, tmp_path):
+    assert main(["simulate", "--trajectory", "excitation", "--duration", "3", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["trajectory"] == "excitation" and summary["max_bound_violation"] == [0.0, 0.0, 0.0]
+    assert max(summary["final_position_error"]) < 0.01  # it starts on the reference, at rest
+    cfg = tmp_path / "exc.toml"
+    cfg.write_text('[trajectory]\nname = "excitation"\nduration_s = 30.0\n')
+    assert main(["check-config", str(cfg)]) == 0
+    assert "condition (14) holds for excitation over 30 s" in capsys.readouterr().out

@@ -1,6 +1,7 @@
 """A run's log as the arrays the fit needs: encoder samples and torque timelines. The I/O edge.
 
-One streaming pass over /can/rx and /can/tx (:class:`~omr_rt.logs.reader.McapLog`):
+One streaming pass over /can/rx, /can/tx and /omr/timing
+(:class:`~omr_rt.logs.reader.McapLog`):
 
 - encoder estimates (Get_Encoder_Estimates, pos [rev] and vel [rev/s] at the
   motor) of the [can] node ids, turned into wheel angles [rad] and speeds
@@ -9,15 +10,16 @@ One streaming pass over /can/rx and /can/tx (:class:`~omr_rt.logs.reader.McapLog
   wheel. The boards apply them (clamped at their own limit, which the log does
   not know: keep commands below it).
 
-Times: the boards sample at a steady period, so the samples of the first
-wheel are put on a regular grid of whole periods (:func:`sample_clock`): of
-[firmware_sim] lockstep_step_s in lockstep (whose stamps are wall time, while
-simulated time stands still between steps), else of [boards] encoder_period_s
-(the bus stamps add a varying reception delay). Where boards report at their own moments, each
-wheel's estimates are interpolated to the first wheel's stamps. A torque is in
-force from the sample before it was sent (by stamp order), as firmware-sim
-applies it: the step the boards take next; a board that applies it on arrival
-shows as a constant delay, which the fit estimates (:mod:`.regressor`).
+Times: the boards sample at a steady period, so the samples (the first
+wheel's; the others' estimates are interpolated to its stamps, where boards
+report at their own moments) are put a whole number of periods apart. In
+lockstep, whose stamps are wall time while simulated time stands still between
+steps, by the control tick that read them (:func:`lockstep_clock`); in real
+time, by counting [boards] encoder periods (:func:`sample_clock`), since the
+bus stamps add a varying reception delay. A torque is in force from the sample
+before it was sent (by stamp order), as firmware-sim applies it: the step the
+boards take next; a board that applies it on arrival shows as a constant
+delay, which the fit estimates (:mod:`.regressor`).
 
 The stored config gives the geometry ([robot] r, L, wheel angles), the bus setup
 and the start pose; never [plant], which a real robot does not have. What a fit
