@@ -2,7 +2,6 @@ import json
 import math
 
 import pytest
-
 from hypothesis import given, settings, strategies as st
 
 from omr_rt.cli.main import main

@@ -14,7 +14,7 @@ M qddot + C qdot = B (tau - tau_f). Pure and real-time safe: floats and tuples.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 Vec3 = tuple[float, float, float]
 ZERO: Vec3 = (0.0, 0.0, 0.0)
@@ -30,10 +30,10 @@ class WheelFriction:
 
     viscous_nm_s_per_rad: Vec3 = ZERO
     coulomb_nm: Vec3 = ZERO
+    any: bool = field(init=False, compare=False)  # some wheel has some: computed once, read per step
 
-    @property
-    def any(self) -> bool:
-        return any(self.viscous_nm_s_per_rad) or any(self.coulomb_nm)
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "any", any(self.viscous_nm_s_per_rad) or any(self.coulomb_nm))
 
     def torques(self, wheel_speeds: Vec3) -> Vec3:
         """tau_f = b thetadot + c sign(thetadot) per wheel [N m]. Real-time safe."""
