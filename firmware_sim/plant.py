@@ -1,9 +1,11 @@
 """The robot the boards drive: eq. (1) integrated with the applied torques.
 
 Wheel angles are integrated alongside the pose from thetadot = B(phi)^T qdot.
-Encoder realism (all off by default): counts-per-revolution quantisation of the
-position, Gaussian noise on the velocity estimate, viscous friction at the
-wheels. Random numbers come from one seeded generator, so runs repeat.
+The model's wheel friction ([plant] over [robot]: viscous and Coulomb, per
+wheel; see :mod:`omr_rt.control.friction`) takes its part of the motor torque. Encoder
+realism (all off by default): counts-per-revolution quantisation of the
+position, Gaussian noise on the velocity estimate. Random numbers come from one
+seeded generator, so runs repeat.
 """
 
 from __future__ import annotations
@@ -34,11 +36,11 @@ class Plant:
         """Integrate for duration_s in steps of at most plant_step_s (explicit Euler)."""
         steps = max(1, int(math.ceil(duration_s / self.cfg.plant_step_s - 1e-9)))
         dt = duration_s / steps
-        units, b = self.units, self.cfg.viscous_friction_nm_s_per_rad
+        wheel_torque, model = self.units.wheel_torque, self.model
+        tau = tuple(wheel_torque(t) for t in motor_torques)
         for _ in range(steps):
             speeds = self.wheel_speeds()
-            tau = tuple(units.wheel_torque(t) - b * w for t, w in zip(motor_torques, speeds))
-            self.q, self.qdot = euler_step(self.model, self.q, self.qdot, tau, dt)
+            self.q, self.qdot = euler_step(model, self.q, self.qdot, tau, dt)
             for i in range(3):
                 self.wheel_angles[i] += dt * speeds[i]
         self.time_s += duration_s

@@ -1,7 +1,8 @@
 """Offline closed-loop simulation: controller + plant dynamics, fixed step.
 
 The plant is :class:`~omr_rt.control.model.RobotModel` with the config's [plant]
-parameters (which may differ from the controller's nominal [robot] ones).
+parameters (which may differ from the controller's nominal [robot] ones),
+wheel friction included (:mod:`~omr_rt.control.friction`), as firmware-sim's.
 Explicit Euler at dt (the paper's Simulink ode1 at 1 ms) or classical RK4 with
 the torque held over the step. Pure: no clocks, no files.
 """
@@ -39,7 +40,7 @@ def setup_from(config: Config, controller=None, trajectory=None, duration=None, 
 
 def simulate(config: Config, setup: SimulationSetup) -> RunRecord:
     """Run the closed loop for setup.duration_s; refuses a reference that breaks (14)."""
-    trajectory = make_trajectory(config.trajectory, setup.trajectory)
+    trajectory = make_trajectory(config.trajectory, setup.trajectory, config.controller)
     check_condition_14(trajectory, config.controller, setup.duration_s)
     controller = make_controller(setup.controller, RobotModel.from_config(config.robot), config.controller)
     plant = RobotModel.from_config(config.plant_robot())

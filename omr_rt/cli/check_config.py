@@ -21,7 +21,7 @@ def check(config) -> list[str]:
         timed, points = config_mod.load_waypoints(config)
         lines = [f"{len(points)} {'timed ' if timed else ''}waypoints in {t.path.file}, shaped within condition (14)"]
     else:
-        check_condition_14(make_trajectory(t), config.controller, t.duration_s)
+        check_condition_14(make_trajectory(t, controller=config.controller), config.controller, t.duration_s)
         lines = [f"condition (14) holds for {t.name} over {t.duration_s:g} s"]
     budget = config_mod.budget_of(config)
     warn = "warning: " if budget.load > WARN_LOAD else ""

@@ -9,7 +9,7 @@ import sys
 
 from ..errors import OmrError
 
-SUBCOMMANDS = ("simulate", "run", "demo", "replay", "check_config", "send", "status", "teleop")
+SUBCOMMANDS = ("simulate", "run", "demo", "replay", "check_config", "send", "status", "teleop", "identify")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -42,7 +42,7 @@ class References:
         # what it does once armed: --trajectory NAME, else on_start's choice
         self.start_name = trajectory or (t.name if d.on_start == "trajectory" else "hold")
         self.names = NAMES  # a trajectory command carries its index here
-        self.trajectories = {name: make_trajectory(t, name) for name in NAMES}
+        self.trajectories = {name: make_trajectory(t, name, c) for name in NAMES}
         # Proposition 2 needs (14) over the whole reference: the configured one is refused now
         # (with the axis and time), also when the daemon only holds: it is what it would be asked to run
         for name in {t.name, self.start_name} - {"path", "hold"}:

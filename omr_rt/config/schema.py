@@ -37,6 +37,10 @@ class RobotConfig:
     corresponds to [30, -90, 150] deg, i.e. Table 1's delta_1 = pi/6 and
     delta_2 = pi/3 = pi/2 - delta_1. M and C of eq. (2) hold for three wheels
     120 deg apart, which :func:`validate` enforces.
+
+    Wheel friction per wheel (1, 2, 3), viscous [N m s/rad] and Coulomb [N m]
+    (:mod:`omr_rt.control.friction`), is zero as in the paper; given (say by
+    ``omr-rt identify --write-config``), the controller cancels it.
     """
 
     mass_kg: float = 11.83
@@ -45,6 +49,8 @@ class RobotConfig:
     wheel_radius_m: float = 0.0625
     wheel_distance_m: float = 0.287
     wheel_angles_deg: Vec3 = (30.0, -90.0, 150.0)
+    viscous_friction_nm_s_per_rad: Vec3 = (0.0, 0.0, 0.0)
+    coulomb_friction_nm: Vec3 = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -128,6 +134,17 @@ class PathConfig:
 
 
 @dataclass(frozen=True)
+class ExcitationConfig:
+    """The identification multisine (:mod:`omr_rt.control.excitation`): it repeats after period_s,
+    its peak speed is velocity_fraction of the room condition (14) leaves; it starts at rest at
+    start_pose [m, m, rad]."""
+
+    period_s: float = 30.0
+    velocity_fraction: float = 0.9
+    start_pose: Vec3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
 class TrajectoryConfig:
     name: str = "daisy"  # REFERENCE_NAMES
     duration_s: float = 25.0
@@ -144,6 +161,7 @@ class TrajectoryConfig:
     figure_eight: FigureEightConfig = field(default_factory=FigureEightConfig)
     constant: ConstantConfig = field(default_factory=ConstantConfig)
     path: PathConfig = field(default_factory=PathConfig)
+    excitation: ExcitationConfig = field(default_factory=ExcitationConfig)
 
 
 @dataclass(frozen=True)
@@ -160,7 +178,8 @@ class SimulationConfig:
 class PlantOverrides:
     """Parameters of the simulated robot where they differ from [robot].
 
-    Unset fields take the [robot] value; set them to study model mismatch.
+    Unset fields take the [robot] value; set them to study model mismatch (a
+    payload, friction the controller's model leaves out).
     """
 
     mass_kg: float | None = None
@@ -168,6 +187,8 @@ class PlantOverrides:
     body_inertia_kg_m2: float | None = None
     wheel_radius_m: float | None = None
     wheel_distance_m: float | None = None
+    viscous_friction_nm_s_per_rad: Vec3 | None = None
+    coulomb_friction_nm: Vec3 | None = None
 
 
 @dataclass(frozen=True)
@@ -210,7 +231,6 @@ class FirmwareSimConfig:
     lockstep_step_s: float = 0.001  # simulated time per full set of torque commands
     encoder_cpr: int = 0  # counts per motor revolution; 0: no quantisation
     velocity_noise_rev_s: float = 0.0  # std dev of velocity estimate noise
-    viscous_friction_nm_s_per_rad: float = 0.0  # at the wheel
     seed: int = 1
     faults: list[str] = field(default_factory=list)  # fault specs, as firmware-sim --fault (README)
 
