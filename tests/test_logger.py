@@ -1,0 +1,138 @@
+"""The loop's hand-over to the logger: never blocks, a bounded backlog, every dropped batch counted."""
+
+import pickle
+import socket
+import threading
+
+import pytest
+
+from omr_rt.logs.logger import BACKLOG_BATCHES, HandOver
+
+RECORD = bytes(1000)  # a batch of one record: each batch pickles to the same size
+
+
+@pytest.fixture
+def pair():
+    loop_end, peer = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+    loop_end.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4096)  # the kernel's minimum: a few batches
+    yield loop_end, peer
+    loop_end.close()
+    peer.close()
+
+
+def flush_batch(handover, index):
+    handover.add((index, RECORD))
+    handover.flush()
+
+
+def fill_socket(handover):
+    """Flush numbered batches until one stays in the backlog (the socket is full); returns how many."""
+    index = 0
+    while not handover.backlog:
+        flush_batch(handover, index)
+        index += 1
+        assert index < 10_000, "the socket never filled"
+    return index
+
+
+def received(peer):
+    peer.setblocking(False)
+    out = []
+    while True:
+        try:
+            out.append(pickle.loads(peer.recv(1 << 20)))
+        except BlockingIOError:
+            return out
+
+
+def test_batches_reach_the_peer_whole_and_in_order(pair):
+    loop_end, peer = pair
+    handover = HandOver(loop_end, capacity=3)
+    handover.add(("a", 1))
+    handover.add(("b", 2))
+    handover.flush()
+    handover.flush()  # nothing pending: nothing sent
+    flush_batch(handover, 7)
+    assert received(peer) == [[("a", 1), ("b", 2)], [(7, RECORD)]]
+    assert (handover.batches, handover.dropped_batches, handover.failed) == (2, 0, False)
+    assert loop_end.getblocking() is False  # the loop never waits on the socket
+
+
+def test_a_peer_that_does_not_read_fills_the_backlog_to_capacity_then_the_oldest_are_dropped(pair):
+    loop_end, peer = pair
+    handover = HandOver(loop_end, capacity=3)
+    sent = fill_socket(handover)  # batches 0 .. sent-2 went out, batch sent-1 waits
+    in_socket = handover.batches
+    assert in_socket == sent - 1 and len(handover.backlog) == 1
+    for extra in range(2):  # the backlog grows to its capacity ...
+        flush_batch(handover, sent + extra)
+    assert len(handover.backlog) == 3 and handover.dropped_batches == 0
+    for extra in range(2, 7):  # ... and then each new batch drops the oldest waiting one
+        flush_batch(handover, sent + extra)
+        assert len(handover.backlog) == 3 and handover.dropped_batches == extra - 1
+    total = sent + 7
+    assert handover.batches == in_socket and handover.dropped_batches == 5
+    assert handover.batches + len(handover.backlog) + handover.dropped_batches == total
+    # the peer reads at last: what was in the socket, then the newest 3; the 5 in between are gone
+    got = [batch[0][0] for batch in received(peer)]
+    assert got == list(range(in_socket))
+    handover.flush()
+    got += [batch[0][0] for batch in received(peer)]
+    assert got == list(range(in_socket)) + [total - 3, total - 2, total - 1]
+    assert not handover.backlog and handover.batches == in_socket + 3 and handover.dropped_batches == 5
+    assert handover.failed is False
+
+
+def test_a_peer_that_closes_fails_the_hand_over_and_counts_the_backlog_as_dropped(pair):
+    loop_end, peer = pair
+    handover = HandOver(loop_end, capacity=4)
+    sent = fill_socket(handover)
+    for extra in range(2):
+        flush_batch(handover, sent + extra)
+    assert len(handover.backlog) == 3 and handover.dropped_batches == 0
+    peer.close()
+    flush_batch(handover, sent + 2)  # 4 waiting: all four are lost with the peer
+    assert handover.failed is True
+    assert handover.dropped_batches == 4 and not handover.backlog
+    batches = handover.batches
+    flush_batch(handover, sent + 3)  # later batches are dropped one by one, still without blocking
+    assert handover.dropped_batches == 5 and handover.batches == batches and not handover.backlog
+
+
+def test_a_peer_gone_before_anything_waits(pair):
+    loop_end, peer = pair
+    handover = HandOver(loop_end)
+    peer.close()
+    handover.flush()  # nothing pending: nothing to lose
+    assert handover.failed is False and handover.dropped_batches == 0
+    flush_batch(handover, 0)
+    assert handover.failed is True and handover.dropped_batches == 1 and handover.batches == 0
+
+
+def test_drain_sends_the_backlog_once_the_peer_reads(pair):
+    loop_end, peer = pair
+    handover = HandOver(loop_end, capacity=100)
+    sent = fill_socket(handover)
+    for extra in range(5):
+        flush_batch(handover, sent + extra)
+    waiting = len(handover.backlog)
+    assert waiting == 6
+    handover.drain(0.02)  # nobody reads: gives up after the timeout, keeps the backlog
+    assert len(handover.backlog) == waiting
+    got = []
+
+    def read():  # the logger catching up, while the loop drains at its stop
+        peer.settimeout(10.0)
+        while len(got) < sent + 5:
+            got.append(pickle.loads(peer.recv(1 << 20)))
+
+    reader = threading.Thread(target=read)
+    reader.start()
+    handover.drain(10.0)
+    reader.join(10.0)
+    assert [batch[0][0] for batch in got] == list(range(sent + 5))
+    assert not handover.backlog and handover.dropped_batches == 0 and handover.batches == sent + 5
+
+
+def test_the_default_backlog_is_ten_seconds_at_one_kilohertz(pair):
+    assert HandOver(pair[0]).capacity == BACKLOG_BATCHES == 10_000
