@@ -81,6 +81,7 @@ def test_error_stays_within_tolerance_at_every_step():
 
 def test_first_update_sets_the_origin_of_the_angles_and_keeps_the_initial_pose():
     odometry = WheelOdometry(MODEL, START)
+    assert odometry.pose == START and odometry.velocity == (0.0, 0.0, 0.0)  # at rest until told otherwise
     pose, velocity = odometry.update((5.0, -2.0, 11.0), (0.0, 0.0, 0.0))  # encoder angles need not start at 0
     assert pose == START and velocity == (0.0, 0.0, 0.0)
     pose, _ = odometry.update((5.0, -2.0, 11.0), (0.0, 0.0, 0.0))

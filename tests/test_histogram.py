@@ -47,8 +47,9 @@ def test_a_thousand_ticks_p50_p99_and_max():
 
 
 def test_values_past_the_top_are_kept_in_the_last_bin_and_the_maximum():
-    h = filled([1.0, 2.0, 150.0, 5000.5], top_us=100)
-    assert h.counts[100] == 2 and h.maximum == 5000.5
+    h = filled([1.0, 2.0, 99.9, 100.0, 150.0, 5000.5], top_us=100)
+    assert len(h.counts) == 101 and h.counts[1] == 1 and h.counts[2] == 1 and h.counts[99] == 1
+    assert h.counts[100] == 3 and h.maximum == 5000.5
     assert h.percentile(100) == 101.0  # the last bin's edge: past the top, only the maximum is exact
     assert h.summary()["max"] == 5000.5
 
@@ -57,8 +58,26 @@ def test_negative_and_zero_values_go_to_the_first_bin():
     h = filled([-3.0, 0.0, 0.5])
     assert h.counts[0] == 3 and h.maximum == 0.5
     assert h.percentile(50) == 0.5  # bin 0's edge 1 us, capped by the maximum
+    h.add(0.999)
+    h.add(1.0)  # 1 us is the second bin's lower edge
+    assert h.counts[0] == 4 and h.counts[1] == 1
 
 
 def test_summary_rounds_the_maximum_to_a_tenth():
     assert filled([12.34]).summary() == {"p50": 12.34, "p99": 12.34, "max": 12.3}
     assert filled([12.36]).summary()["max"] == pytest.approx(12.4)
+
+
+def test_the_default_top_is_20_ms():
+    h = Histogram()
+    for v in (19_999.5, 20_000.0, 25_000.0):
+        h.add(v)
+    assert len(h.counts) == 20_001 and h.counts[19_999] == 1 and h.counts[20_000] == 2
+
+
+def test_summary_is_the_50th_and_99th_percentiles():
+    """100 values, one per bin 0..99: the p-th percentile is the upper edge of bin p - 1."""
+    h = filled([k + 0.5 for k in range(100)])
+    assert (h.percentile(49), h.percentile(50), h.percentile(51)) == (49.0, 50.0, 51.0)
+    assert (h.percentile(98), h.percentile(99)) == (98.0, 99.0)
+    assert h.summary() == {"p50": 50.0, "p99": 99.0, "max": 99.5}

@@ -11,13 +11,13 @@ def stats(period_s=0.001):
     return RunStats("bv", "daisy", period_s, LOWER, UPPER)
 
 
-LATENCIES_US = [0.0, 120.0, 499.9, 500.0, 500.1, 2500.0, 15_000.0]
+LATENCIES_US = [0.0, 120.0, 499.9, 500.0, 500.0001, 2500.0, 15_000.0]
 MISSED = [0, 0, 0, 0, 1, 2, 50]
 
 
 @pytest.mark.parametrize("period_s, misses", [(0.001, 3), (0.002, 2), (0.0002, 6), (0.5, 0)])
 def test_a_deadline_miss_is_a_wake_up_later_than_half_a_period(period_s, misses):
-    """At 1 kHz the limit is 500 us: 500.1, 2500 and 15000 miss, 500.0 does not. At 500 Hz
+    """At 1 kHz the limit is 500 us: 500.0001, 2500 and 15000 miss, 500.0 does not. At 500 Hz
     (1000 us) two miss, at 5 kHz (100 us) six, at 2 Hz none."""
     s = stats(period_s)
     for latency, missed in zip(LATENCIES_US, MISSED):
@@ -49,6 +49,8 @@ def test_states_are_summarised_across_block_boundaries():
         tau = (-7.5 if k == 2100 else 1.0, 0.5, 0.25)
         s.add_state(t, q, qdot, (0.0, 0.0, 0.0), tau)
     out = s.result(log="x.mcap")
+    assert (out["controller"], out["trajectory"], out["dt_s"]) == ("bv", "daisy", 0.001)
+    assert out["lower_bounds"] == list(LOWER) and out["upper_bounds"] == list(UPPER)
     assert out["duration_s"] == 2.499
     assert out["time_inside_bounds_s"] == 1.0 and out["time_to_converge_s"] == 2.0
     assert out["max_abs_velocity"] == [0.3, 0.0, 0.0]
@@ -72,3 +74,26 @@ def test_no_control_step_gives_the_timing_keys_only():
                    "exit_code": 3}
     out["frames"]["rx"] = 0
     assert s.frames["rx"] == 12  # the result holds a copy
+
+
+def test_states_are_summarised_a_block_at_a_time():
+    """Constant memory: the states wait in a block of SUMMARY_BLOCK, summarised when it is full."""
+    s = stats()
+    for k in range(SUMMARY_BLOCK - 1):
+        s.add_state(k * 0.001, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    assert s.summary.samples == 0
+    s.add_state(1.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    assert s.summary.samples == SUMMARY_BLOCK
+    s.add_state(1.001, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    assert s.summary.samples == SUMMARY_BLOCK
+    s.flush()
+    assert s.summary.samples == SUMMARY_BLOCK + 1
+    s.flush()  # nothing waits: nothing added
+    assert s.summary.samples == SUMMARY_BLOCK + 1
+
+
+def test_a_new_run_has_counted_nothing():
+    s = stats()
+    assert (s.ticks, s.deadline_misses, s.skipped_ticks) == (0, 0, 0)
+    assert s.frames == {"rx": 0, "tx": 0, "invalid": 0, "dropped": 0, "torque_commands": 0, "foreign": 0,
+                        "inconsistent": 0}

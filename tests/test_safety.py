@@ -113,6 +113,32 @@ def test_heartbeat_loss_while_estimates_still_arrive_is_a_fault_at_the_timeout()
     assert m.stale_ticks == 0 and m.loss == 0.0  # the estimates were all there
 
 
+def test_exactly_at_a_limit_is_no_fault():
+    """Binary-exact numbers, so that the differences are exactly the limits: "older than" the age
+    and heartbeat limits, "more than" the loss limit."""
+    m = SafetyMonitor(0.125, 0.25, 20, 0.5, period_s=0.5, estimates_per_tick=3.0)
+    boards = Boards(now=0.875)
+    boards.heartbeats(0.75)
+    m.check(boards.axes, 1.0)  # estimates 0.125 s old, heartbeats 0.25 s old
+    m.check(boards.axes, 1.0)  # no new estimate: loss (1 - 0 / 3 - 0) x 0.5 = 0.5, the limit
+    assert m.loss == 0.5 and m.stale_ticks == 1
+    with pytest.raises(ControlFault, match=r"^encoder loss 75% of estimates over the last second \(limit 50%\)$"):
+        m.check(boards.axes, 1.0)  # 0.5 + (1 - 0.5) x 0.5 = 0.75
+    boards.axes[2].encoder_time = 0.875 - 2 ** -20
+    with pytest.raises(ControlFault, match="^encoder data of node 2"):
+        SafetyMonitor(0.125, 0.25, 20, 0.5, 0.5, 3.0).check(boards.axes, 1.0)
+    boards.axes[2].encoder_time, boards.axes[1].heartbeat_time = 0.875, 0.75 - 2 ** -20
+    with pytest.raises(ControlFault, match="^no heartbeat from node 1"):
+        SafetyMonitor(0.125, 0.25, 20, 0.5, 0.5, 3.0).check(boards.axes, 1.0)
+
+
+def test_ages_are_checked_unless_told_otherwise():
+    m = SafetyMonitor(0.1, 0.3, 20, 0.5, PERIOD, 3.0)
+    assert m.check_ages is True
+    with pytest.raises(ControlFault, match="^encoder data of node 0 is 200.0 ms old"):
+        m.check(Boards(now=T0 - 0.2).axes, T0)
+
+
 def test_heartbeat_just_inside_the_timeout_passes():
     m, boards = monitor(heartbeat=0.3), Boards()
     boards.axes[0].heartbeat_time = T0 - 0.3 + 1e-6
