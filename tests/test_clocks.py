@@ -13,11 +13,15 @@ class FakeTime:
     """A monotonic clock that moves only when told to, or by ``step`` at every reading; ``sleep_until``
     wakes exactly at its deadline (a perfect sleep)."""
 
-    def __init__(self, now=ORIGIN, step=0.0):
+    def __init__(self, now=ORIGIN, step=0.0, max_readings=100_000):
         self.now, self.step = now, step
         self.sleeps = []
+        self.readings, self.max_readings = 0, max_readings
 
     def monotonic(self):
+        self.readings += 1
+        # a clock that never moves makes a wrong spin loop for ever: fail it instead
+        assert self.readings <= self.max_readings, "the clock was read too often: a spin that does not end"
         now = self.now
         self.now += self.step
         return now
@@ -74,6 +78,20 @@ def test_spin_polls_until_the_last_poll_before_the_deadline():
     assert time.now >= clock.deadline(1)
 
 
+def test_the_last_poll_is_more_than_last_poll_s_before_the_deadline():
+    """Exact binary arithmetic: a 60 us period, readings 30 us apart from the deadline minus 60 us.
+    At 60 us before it a poll; at exactly LAST_POLL_S (30 us) before it none; at the deadline the
+    spin ends."""
+    time = FakeTime(now=0.0)
+    polls = []
+    clock = RealtimeClock(2 * LAST_POLL_S, spin_s=2 * LAST_POLL_S, poll=lambda: polls.append(time.now),
+                          monotonic=time.monotonic, sleep=time.sleep_until)
+    clock.start()  # reading 1: origin 0
+    time.step = LAST_POLL_S
+    assert clock.wait(1) is True
+    assert len(polls) == 1 and time.readings == 4  # start, 60 us left (poll), 30 us left, the deadline
+
+
 def test_no_poll_and_no_spin_without_spin_time():
     time = FakeTime(step=7e-6)
     polls = []
@@ -99,6 +117,15 @@ def test_advance_skips_exactly_the_ticks_whose_deadlines_passed(tick, work_s, ex
     assert clock.deadline(next_tick - 1) <= done or next_tick == tick + 1
 
 
+def test_a_tick_ending_at_its_own_deadline_never_repeats():
+    """Zero work: done is the tick's deadline, which the division may put a hair before the tick
+    (origin + k period - origin is not k period in floats). The next tick is still k + 1."""
+    clock = realtime(FakeTime())
+    rounded_down = [k for k in range(20_000) if int((clock.deadline(k) - ORIGIN) / PERIOD) < k]
+    assert len(rounded_down) > 1000  # the case is common, not contrived
+    assert all(clock.advance(k, clock.deadline(k)) == (k + 1, 0) for k in range(20_000))
+
+
 def test_advance_counts_from_the_tick_not_from_start():
     """A tick that itself woke late (the previous one overran into its period) skips nothing more
     when it ends inside the period it woke in."""
@@ -120,6 +147,8 @@ class Answers:
         return len(self.pumps) >= self.after
 
     def pump(self, timeout):
+        assert timeout > 0, "a pump of no time is a busy poll"
+        assert len(self.pumps) < 10_000, "pumped for ever: the timeout never came"
         self.pumps.append(timeout)
         self.time.now += timeout
 
@@ -147,6 +176,24 @@ def test_lockstep_timeout_is_a_fault_after_timeout_s_of_wall_time():
         clock.wait(0)
     assert answers.pumps[:2] == [0.1, 0.1] and answers.pumps[2] == pytest.approx(0.05, abs=1e-12)
     assert len(answers.pumps) == 3 and time.now == pytest.approx(0.25, abs=1e-12)
+
+
+def test_lockstep_timeout_has_a_default_message():
+    time = FakeTime(now=0.0)
+    answers = Answers(time, after=10**9)
+    clock = LockstepClock(PERIOD, answers.ready, answers.pump, timeout_s=0.5, monotonic=time.monotonic)
+    with pytest.raises(ControlFault, match="^lockstep: no answer$"):
+        clock.wait(7)
+    assert max(answers.pumps) == 0.1 and sum(answers.pumps) == pytest.approx(0.5, abs=1e-12)
+
+
+def test_lockstep_time_stands_at_zero_until_the_first_tick():
+    """The hardware component stamps what it sees with ``sim_time`` from the start, before the
+    control phase's first wait."""
+    clock = LockstepClock(PERIOD, ready=lambda: True, pump=lambda timeout: None)
+    assert clock.sim_time == 0.0
+    clock.wait(5)
+    assert clock.sim_time == pytest.approx(0.005, abs=1e-15)
 
 
 def test_lockstep_without_timeout_waits_and_a_stop_ends_the_wait():

@@ -3,6 +3,7 @@
 import pickle
 import socket
 import threading
+import time
 
 import pytest
 
@@ -18,6 +19,12 @@ def pair():
     yield loop_end, peer
     loop_end.close()
     peer.close()
+
+
+def hand_over(sock, **kw):
+    handover = HandOver(sock, **kw)
+    assert sock.getblocking() is False  # the loop never waits on the socket
+    return handover
 
 
 def flush_batch(handover, index):
@@ -47,7 +54,7 @@ def received(peer):
 
 def test_batches_reach_the_peer_whole_and_in_order(pair):
     loop_end, peer = pair
-    handover = HandOver(loop_end, capacity=3)
+    handover = hand_over(loop_end, capacity=3)
     handover.add(("a", 1))
     handover.add(("b", 2))
     handover.flush()
@@ -55,12 +62,11 @@ def test_batches_reach_the_peer_whole_and_in_order(pair):
     flush_batch(handover, 7)
     assert received(peer) == [[("a", 1), ("b", 2)], [(7, RECORD)]]
     assert (handover.batches, handover.dropped_batches, handover.failed) == (2, 0, False)
-    assert loop_end.getblocking() is False  # the loop never waits on the socket
 
 
 def test_a_peer_that_does_not_read_fills_the_backlog_to_capacity_then_the_oldest_are_dropped(pair):
     loop_end, peer = pair
-    handover = HandOver(loop_end, capacity=3)
+    handover = hand_over(loop_end, capacity=3)
     sent = fill_socket(handover)  # batches 0 .. sent-2 went out, batch sent-1 waits
     in_socket = handover.batches
     assert in_socket == sent - 1 and len(handover.backlog) == 1
@@ -85,7 +91,7 @@ def test_a_peer_that_does_not_read_fills_the_backlog_to_capacity_then_the_oldest
 
 def test_a_peer_that_closes_fails_the_hand_over_and_counts_the_backlog_as_dropped(pair):
     loop_end, peer = pair
-    handover = HandOver(loop_end, capacity=4)
+    handover = hand_over(loop_end, capacity=4)
     sent = fill_socket(handover)
     for extra in range(2):
         flush_batch(handover, sent + extra)
@@ -101,7 +107,7 @@ def test_a_peer_that_closes_fails_the_hand_over_and_counts_the_backlog_as_droppe
 
 def test_a_peer_gone_before_anything_waits(pair):
     loop_end, peer = pair
-    handover = HandOver(loop_end)
+    handover = hand_over(loop_end)
     peer.close()
     handover.flush()  # nothing pending: nothing to lose
     assert handover.failed is False and handover.dropped_batches == 0
@@ -111,13 +117,15 @@ def test_a_peer_gone_before_anything_waits(pair):
 
 def test_drain_sends_the_backlog_once_the_peer_reads(pair):
     loop_end, peer = pair
-    handover = HandOver(loop_end, capacity=100)
+    handover = hand_over(loop_end, capacity=100)
     sent = fill_socket(handover)
     for extra in range(5):
         flush_batch(handover, sent + extra)
     waiting = len(handover.backlog)
     assert waiting == 6
-    handover.drain(0.02)  # nobody reads: gives up after the timeout, keeps the backlog
+    started = time.monotonic()
+    handover.drain(0.02)  # nobody reads: gives up after the timeout (retrying every 5 ms), keeps the backlog
+    assert time.monotonic() - started < 0.02 + 0.5  # the timeout, and at most one retry's sleep more
     assert len(handover.backlog) == waiting
     got = []
 
@@ -132,6 +140,16 @@ def test_drain_sends_the_backlog_once_the_peer_reads(pair):
     reader.join(10.0)
     assert [batch[0][0] for batch in got] == list(range(sent + 5))
     assert not handover.backlog and handover.dropped_batches == 0 and handover.batches == sent + 5
+
+
+def test_drain_with_nothing_waiting_returns_at_once(pair):
+    loop_end, peer = pair
+    handover = hand_over(loop_end)
+    flush_batch(handover, 0)
+    started = time.monotonic()
+    handover.drain(5.0)
+    assert time.monotonic() - started < 2.5  # not the 5 s of the timeout
+    assert [batch[0][0] for batch in received(peer)] == [0]
 
 
 def test_the_default_backlog_is_ten_seconds_at_one_kilohertz(pair):

@@ -22,6 +22,7 @@ class Work(Phase):
         self.afters = []  # (tick, next_tick, lateness_s, compute_s, missed)
 
     def tick(self, tick, t, now):
+        assert len(self.ticks) < 100_000, "the loop does not end"
         self.ticks.append((tick, t, now, self.time.now))
         self.time.now += self.work_s(tick)
 
