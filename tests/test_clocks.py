@@ -190,9 +190,10 @@ def test_lockstep_timeout_has_a_default_message():
 def test_lockstep_time_stands_at_zero_until_the_first_tick():
     """The hardware component stamps what it sees with ``sim_time`` from the start, before the
     control phase's first wait."""
-    clock = LockstepClock(PERIOD, ready=lambda: True, pump=lambda timeout: None)
+    answers = Answers(FakeTime(), after=0)
+    clock = LockstepClock(PERIOD, ready=answers.ready, pump=answers.pump)
     assert clock.sim_time == 0.0
-    clock.wait(5)
+    assert clock.wait(5) is True and answers.pumps == []  # answered already: no pump
     assert clock.sim_time == pytest.approx(0.005, abs=1e-15)
 
 

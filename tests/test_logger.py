@@ -125,7 +125,8 @@ def test_drain_sends_the_backlog_once_the_peer_reads(pair):
     assert waiting == 6
     started = time.monotonic()
     handover.drain(0.02)  # nobody reads: gives up after the timeout (retrying every 5 ms), keeps the backlog
-    assert time.monotonic() - started < 0.02 + 0.5  # the timeout, and at most one retry's sleep more
+    elapsed = time.monotonic() - started
+    assert 0.02 <= elapsed < 0.02 + 0.5  # the timeout, and at most one retry's sleep more
     assert len(handover.backlog) == waiting
     got = []
 

@@ -125,7 +125,10 @@ def test_lockstep_ticks_never_skip_however_long_a_tick_takes():
     loop = Loop(read=lambda: 0.0, housekeeping=lambda done: None, stop_requested=lambda: False,
                 monotonic=time.monotonic)
     phase = Work(time, lambda tick: 0.5, 0.01)  # half a second of wall time per 1 ms tick
-    clock = LockstepClock(PERIOD, ready=lambda: True, pump=lambda timeout: None, monotonic=time.monotonic)
+    def pump(timeout):
+        raise AssertionError("pumped although every answer was there")
+
+    clock = LockstepClock(PERIOD, ready=lambda: True, pump=pump, monotonic=time.monotonic)
     assert loop.run(phase, clock) is True
     assert [t[0] for t in phase.ticks] == list(range(10))
     assert [(a[2], a[4]) for a in phase.afters] == [(0.0, 0)] * 10
