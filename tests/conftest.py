@@ -1,8 +1,14 @@
 import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
 
 import pytest
 
 from omr_rt import config as config_mod
+from omr_rt.cli.main import main as omr_rt_main
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture
@@ -64,3 +70,33 @@ def private_localcan(tmp_path_factory, monkeypatch):
 @pytest.fixture
 def channel():
     return "t" + uuid.uuid4().hex[:8]
+
+
+@dataclass
+class CliResult:
+    """What a run of ``omr-rt`` left: its exit code and its output (the fields of subprocess.run's result)."""
+
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+@pytest.fixture
+def cli(monkeypatch, capsys):
+    """``omr-rt ARGS...`` in this process, as cantools' tests call their ``main()``: argv patched,
+    stdout and stderr captured, the exit code returned (also from ``sys.exit``, as argparse's
+    errors end), the working directory the source tree's. For tests about the command line, not
+    about processes, signals or the bus."""
+    monkeypatch.chdir(ROOT)
+
+    def run(*args) -> CliResult:
+        monkeypatch.setattr(sys, "argv", ["omr-rt", *map(str, args)])
+        capsys.readouterr()  # what came before is not this run's
+        try:
+            code = omr_rt_main()
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        out, err = capsys.readouterr()
+        return CliResult(code, out, err)
+
+    return run

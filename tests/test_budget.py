@@ -1,6 +1,3 @@
-import subprocess
-import sys
-
 import pytest
 
 from omr_rt import config as config_mod
@@ -19,30 +16,26 @@ def test_default_budget_is_under_70_percent():
     assert budget.load == pytest.approx(0.694, abs=1e-3)
 
 
-def run(*args):
-    return subprocess.run([sys.executable, "-m", "omr_rt.cli.main", *args], capture_output=True, text=True)
-
-
-def test_check_config_warns_above_70_percent(tmp_path):
+def test_check_config_warns_above_70_percent(tmp_path, cli):
     path = tmp_path / "eight.toml"
     path.write_text("[can]\ntorque_frame_bytes = 8\n")
-    result = run("check-config", str(path))
+    result = cli("check-config", path)
     assert result.returncode == 0
     assert "warning: CAN bus load 81.4%" in result.stdout
 
 
-def test_over_100_percent_is_refused_everywhere(tmp_path):
+def test_over_100_percent_is_refused_everywhere(tmp_path, cli):
     text = "[can]\nbitrate = 500000\n"
     with pytest.raises(ConfigError, match="the bus cannot carry this: CAN bus load 138.8%"):
         config_mod.load_string(text, "slow.toml")
     path = tmp_path / "slow.toml"
     path.write_text(text)
-    result = run("check-config", str(path))
+    result = cli("check-config", path)
     assert result.returncode == 2 and "cannot carry" in result.stderr and result.stdout == ""
 
 
-def test_check_config_ok_on_shipped_files():
+def test_check_config_ok_on_shipped_files(cli):
     for name in ("config/omr.toml", "config/robot.toml"):
-        result = run("check-config", name)
+        result = cli("check-config", name)
         assert result.returncode == 0, result.stderr
         assert "condition (14) holds" in result.stdout and result.stdout.strip().endswith(": ok")

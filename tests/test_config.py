@@ -1,6 +1,3 @@
-import subprocess
-import sys
-
 import pytest
 
 from omr_rt import config as config_mod
@@ -58,28 +55,24 @@ def test_plant_overrides_only_what_is_set():
     assert cfg.plant_robot().wheel_radius_m == cfg.robot.wheel_radius_m
 
 
-def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "omr_rt.cli.main", *args], capture_output=True, text=True)
-
-
-def test_cli_refuses_bad_config_with_one_line_and_exit_2(tmp_path):
+def test_cli_refuses_bad_config_with_one_line_and_exit_2(tmp_path, cli):
     bad = tmp_path / "bad.toml"
     bad.write_text("[controller]\ndelta = [0.0, 0.01, 0.01]\n")
-    result = run_cli("check-config", str(bad))
+    result = cli("check-config", str(bad))
     assert result.returncode == 2
     assert result.stderr.count("\n") == 1 and "omr-rt: error:" in result.stderr
     assert "Traceback" not in result.stderr
 
 
-def test_cli_refuses_condition_14_violation(tmp_path):
+def test_cli_refuses_condition_14_violation(tmp_path, cli):
     tight = tmp_path / "tight.toml"
     tight.write_text("[controller]\nupper_bounds = [0.19, 0.25, 0.3]\n")
-    result = run_cli("simulate", "--config", str(tight), "--json")
+    result = cli("simulate", "--config", str(tight), "--json")
     assert result.returncode == 2
     assert "condition (14) on x" in result.stderr and result.stdout == ""
 
 
-def test_cli_missing_file_and_bad_number():
-    assert "cannot read config" in run_cli("check-config", "/nonexistent.toml").stderr
-    result = run_cli("simulate", "--duration", "abc")
+def test_cli_missing_file_and_bad_number(cli):
+    assert "cannot read config" in cli("check-config", "/nonexistent.toml").stderr
+    result = cli("simulate", "--duration", "abc")
     assert result.returncode == 2 and "not a number" in result.stderr

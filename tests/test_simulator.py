@@ -1,8 +1,6 @@
 """Section 4.1 of the paper, reproduced with numbers."""
 
 import json
-import subprocess
-import sys
 
 import pytest
 from mcap.reader import make_reader
@@ -55,12 +53,10 @@ def test_regulation_to_a_constant_pose():
     assert max(s["final_position_error"]) < 1e-4
 
 
-def test_cli_json_log_and_plot(tmp_path):
+def test_cli_json_log_and_plot(tmp_path, cli):
     log, plot = tmp_path / "bv.mcap", tmp_path / "bv.png"
-    result = subprocess.run(
-        [sys.executable, "-m", "omr_rt.cli.main", "simulate", "--duration", "2", "--json",
-         "--log", str(log), "--plot", str(plot)],
-        capture_output=True, text=True, check=True)
+    result = cli("simulate", "--duration", "2", "--json", "--log", log, "--plot", plot)
+    assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)
     assert set(summary) == {
         "controller", "trajectory", "duration_s", "dt_s", "lower_bounds", "upper_bounds",
@@ -84,10 +80,9 @@ def test_cli_json_log_and_plot(tmp_path):
     assert summary_rec.statistics.chunk_count >= 2  # a chunk per second of log time
 
 
-def test_cli_compare_prints_both(tmp_path):
-    result = subprocess.run(
-        [sys.executable, "-m", "omr_rt.cli.main", "simulate", "--compare", "--duration", "3", "--json"],
-        capture_output=True, text=True, check=True)
+def test_cli_compare_prints_both(cli):
+    result = cli("simulate", "--compare", "--duration", "3", "--json")
+    assert result.returncode == 0, result.stderr
     runs = json.loads(result.stdout)
     assert [r["controller"] for r in runs] == ["bv", "ct"]
     assert runs[1]["max_bound_violation"][2] > runs[0]["max_bound_violation"][2]
