@@ -32,14 +32,9 @@ def lockstep_log(tmp_path_factory):
     return folder / "run.mcap", summary
 
 
-def replay_cli(*args):
-    return subprocess.run([sys.executable, "-m", "omr_rt.cli.main", "replay", *map(str, args)], cwd=ROOT,
-                          capture_output=True, text=True)
-
-
-def test_report_has_the_keys_and_values_of_run_json(lockstep_log):
+def test_report_has_the_keys_and_values_of_run_json(lockstep_log, cli):
     log, run_summary = lockstep_log
-    result = replay_cli(log, "--json")
+    result = cli("replay", log, "--json")
     assert result.returncode == 0, result.stderr
     replayed = json.loads(result.stdout)
     for key in ("controller", "trajectory", "duration_s", "max_abs_velocity", "max_bound_violation",
@@ -60,24 +55,24 @@ def test_rerun_with_the_same_config_reproduces_the_torques(lockstep_log):
     assert same["max_abs_difference_nm"] <= 1e-5
 
 
-def test_rerun_with_a_changed_gain_differs(lockstep_log, tmp_path):
+def test_rerun_with_a_changed_gain_differs(lockstep_log, tmp_path, cli):
     log, _ = lockstep_log
     new = write_config(tmp_path, "[controller]\nomega_n = [6.0, 6.0, 6.0]\nxi = [0.85, 0.85, 0.85]\n"
                        "lower_bounds = [-0.2, -0.2, -0.35]\nupper_bounds = [0.25, 0.25, 0.3]\n", base=False)
     changed = rerun(log, config_mod.load_file(new))
     assert changed["max_abs_difference_nm"] > 0.01
-    result = replay_cli(log, "--rerun", "--config", new)
+    result = cli("replay", log, "--rerun", "--config", new)
     assert result.returncode == 0 and "re-ran 3000 control steps" in result.stdout
 
 
 @pytest.mark.parametrize("fraction", [0.05, 0.33, 0.5, 0.77, 0.999])
-def test_truncated_log_reports_what_it_recovered(lockstep_log, tmp_path, fraction):
+def test_truncated_log_reports_what_it_recovered(lockstep_log, tmp_path, fraction, cli):
     """Cuts at several points, most of them inside a chunk."""
     log, _ = lockstep_log
     data = log.read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: int(len(data) * fraction)])
-    result = replay_cli(cut, "--json")
+    result = cli("replay", cut, "--json")
     assert result.returncode == 0 and "Traceback" not in result.stderr
     summary = json.loads(result.stdout)
     assert summary["finished"] is False
@@ -89,18 +84,18 @@ def test_truncated_log_reports_what_it_recovered(lockstep_log, tmp_path, fractio
         assert summary["ticks"] < 3000
 
 
-def test_not_an_mcap_file_is_one_clear_line(tmp_path):
+def test_not_an_mcap_file_is_one_clear_line(tmp_path, cli):
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(b"hello world" * 10)
-    result = replay_cli(bad)
+    result = cli("replay", bad)
     assert result.returncode == 1 and result.stderr.startswith("omr-rt: error:")
     assert result.stderr.count("\n") == 1
-    assert replay_cli(tmp_path / "missing.mcap").returncode == 1
+    assert cli("replay", tmp_path / "missing.mcap").returncode == 1
 
 
-def test_plot_and_compare(lockstep_log, tmp_path):
+def test_plot_and_compare(lockstep_log, tmp_path, cli):
     log, _ = lockstep_log
-    result = replay_cli(log, "--plot", tmp_path / "p.png", "--compare", log)
+    result = cli("replay", log, "--plot", tmp_path / "p.png", "--compare", log)
     assert result.returncode == 0, result.stderr
     assert (tmp_path / "p.png").stat().st_size > 50_000
 
@@ -162,6 +157,8 @@ def test_to_bus_keeps_the_recorded_spacing(tmp_path, channel):
 
         thread = threading.Thread(target=sniff)
         thread.start()
+        # a process of its own: the sender whose spacing is measured must not share this
+        # process's interpreter lock with the sniffing thread
         result = subprocess.run([sys.executable, "-m", "omr_rt.cli.main", "replay", str(src), "--to-bus",
                                  "--interface", "localcan", "--channel", channel, "--speed", "2"],
                                 cwd=ROOT, capture_output=True, text=True)
@@ -175,10 +172,10 @@ def test_to_bus_keeps_the_recorded_spacing(tmp_path, channel):
     assert abs((got[-1].timestamp - got[0].timestamp) - 39 * 0.0125) < 0.02 * 39 * 0.0125 + 0.002
 
 
-def test_replay_usage_errors(lockstep_log):
+def test_replay_usage_errors(lockstep_log, cli):
     log, _ = lockstep_log
-    assert replay_cli(log, "--to-bus").returncode == 2
-    assert "--config goes with --rerun" in replay_cli(log, "--config", "x.toml").stderr
+    assert cli("replay", log, "--to-bus").returncode == 2
+    assert "--config goes with --rerun" in cli("replay", log, "--config", "x.toml").stderr
 
 
 def test_can_player_plays_an_mcap_file(tmp_path, channel):

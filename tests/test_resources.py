@@ -4,8 +4,6 @@ import os
 import random
 import resource
 import signal
-import subprocess
-import sys
 import time
 
 import pytest
@@ -14,7 +12,7 @@ from mcap.stream_reader import StreamReader
 
 from omr_rt.logs.reader import McapLog
 
-from daemonrig import ROOT, finish, start_daemon, write_config
+from daemonrig import finish, start_daemon, write_config
 from simhost import ProcessSim
 
 
@@ -30,7 +28,7 @@ def mcap_library_messages(path) -> int:
     return count
 
 
-def kill_trials(tmp_path, channel, trials, seed):
+def kill_trials(tmp_path, channel, cli, trials, seed):
     rng = random.Random(seed)
     cfg = write_config(tmp_path)
     sim = ProcessSim(channel, cfg)
@@ -49,21 +47,20 @@ def kill_trials(tmp_path, channel, trials, seed):
             lost = killed_at - stamps[-1] / 1e9
             assert lost <= 1.0 + 0.3, (k, lost)  # at most a chunk (1 s) and its compression
             assert mcap_library_messages(log) == reader.recovered
-            replay = subprocess.run([sys.executable, "-m", "omr_rt.cli.main", "replay", str(log), "--json"],
-                                    cwd=ROOT, capture_output=True, text=True)
+            replay = cli("replay", log, "--json")
             assert replay.returncode == 0 and "not finished" in replay.stdout, replay.stderr
             time.sleep(0.6)  # the boards' watchdogs drop the axes to IDLE before the next trial
     finally:
         sim.stop()
 
 
-def test_sigkill_trials_quick(tmp_path, channel):
-    kill_trials(tmp_path, channel, trials=3, seed=1)
+def test_sigkill_trials_quick(tmp_path, channel, cli):
+    kill_trials(tmp_path, channel, cli, trials=3, seed=1)
 
 
 @pytest.mark.slow
-def test_sigkill_trials_soak(tmp_path, channel):
-    kill_trials(tmp_path, channel, trials=20, seed=2)
+def test_sigkill_trials_soak(tmp_path, channel, cli):
+    kill_trials(tmp_path, channel, cli, trials=20, seed=2)
 
 
 def limit_file_size(size):
