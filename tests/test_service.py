@@ -25,11 +25,13 @@ class Timeline:
         self.messages = []
         self.runs = 0
 
-    def loop(self, read, housekeeping, stop_requested, monotonic=None):
+    def loop(self, read, housekeeping, *rest, **options):
+        """The loop's constructor: only the housekeeping matters here (the rest, the read and how
+        stops are asked for, is the real loop's business)."""
         timeline = self
 
         class FakeLoop:
-            def run(self, phase, clock):
+            def run(self, phase, clock, *stop):
                 timeline.runs += 1
                 for k in range(timeline.ticks):
                     housekeeping(5000.0 + k * timeline.tick_s)
