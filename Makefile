@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-vcan bench soak clean venv vcan tools
+.PHONY: demo test test-vcan bench soak mutate clean venv vcan tools
 
 $(STAMP): pyproject.toml
 	@$(PYTHON) -m venv --help >/dev/null 2>&1 && $(PYTHON) -c 'import ensurepip' 2>/dev/null || \
@@ -35,8 +35,11 @@ bench: $(STAMP)
 soak: $(STAMP) tools
 	$(BIN)/python -m pytest -q -m slow
 
+mutate: $(STAMP)
+	scripts/mutate.sh
+
 vcan:
 	scripts/vcan.sh vcan0
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build *.egg-info mutants
