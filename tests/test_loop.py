@@ -35,11 +35,10 @@ class Work(Phase):
 def run(work_s, until=0.02, stop=lambda: False):
     time = FakeTime()
     housekeeping = []
-    loop = Loop(read=time.monotonic, housekeeping=housekeeping.append, stop_requested=stop,
-                monotonic=time.monotonic)
+    loop = Loop(read=time.monotonic, housekeeping=housekeeping.append, monotonic=time.monotonic)
     phase = Work(time, work_s, until)
     clock = RealtimeClock(PERIOD, monotonic=time.monotonic, sleep=time.sleep_until)
-    finished = loop.run(phase, clock)
+    finished = loop.run(phase, clock, stop)
     return finished, phase, housekeeping, clock
 
 
@@ -112,23 +111,21 @@ def test_a_stop_request_ends_the_loop_after_the_tick_and_its_bookkeeping():
 
 def test_a_clock_that_says_stop_runs_no_tick():
     time = FakeTime()
-    loop = Loop(read=time.monotonic, housekeeping=lambda done: None, stop_requested=lambda: False,
-                monotonic=time.monotonic)
+    loop = Loop(read=time.monotonic, housekeeping=lambda done: None, monotonic=time.monotonic)
     phase = Work(time, lambda tick: 0.0, 1.0)
     assert loop.run(phase, RealtimeClock(PERIOD, monotonic=time.monotonic, sleep=time.sleep_until,
-                                         stop=lambda: True)) is False
+                                         stop=lambda: True), lambda: False) is False
     assert phase.ticks == []
 
 
 def test_lockstep_ticks_never_skip_however_long_a_tick_takes():
     time = FakeTime(now=ORIGIN)
-    loop = Loop(read=lambda: 0.0, housekeeping=lambda done: None, stop_requested=lambda: False,
-                monotonic=time.monotonic)
+    loop = Loop(read=lambda: 0.0, housekeeping=lambda done: None, monotonic=time.monotonic)
     phase = Work(time, lambda tick: 0.5, 0.01)  # half a second of wall time per 1 ms tick
     def pump(timeout):
         raise AssertionError("pumped although every answer was there")
 
     clock = LockstepClock(PERIOD, ready=lambda: True, pump=pump, monotonic=time.monotonic)
-    assert loop.run(phase, clock) is True
+    assert loop.run(phase, clock, lambda: False) is True
     assert [t[0] for t in phase.ticks] == list(range(10))
     assert [(a[2], a[4]) for a in phase.afters] == [(0.0, 0)] * 10

@@ -70,7 +70,7 @@ def test_no_control_step_gives_the_timing_keys_only():
                    "wake_latency_us": {"p50": 600.0, "p99": 600.0, "max": 600.0},
                    "compute_us": {"p50": 30.0, "p99": 30.0, "max": 30.0},
                    "frames": {"rx": 12, "tx": 0, "invalid": 0, "dropped": 0, "torque_commands": 0, "foreign": 0,
-                              "inconsistent": 0},
+                              "inconsistent": 0, "send_errors": 0},
                    "exit_code": 3}
     out["frames"]["rx"] = 0
     assert s.frames["rx"] == 12  # the result holds a copy
@@ -96,4 +96,4 @@ def test_a_new_run_has_counted_nothing():
     s = stats()
     assert (s.ticks, s.deadline_misses, s.skipped_ticks) == (0, 0, 0)
     assert s.frames == {"rx": 0, "tx": 0, "invalid": 0, "dropped": 0, "torque_commands": 0, "foreign": 0,
-                        "inconsistent": 0}
+                        "inconsistent": 0, "send_errors": 0}

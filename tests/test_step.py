@@ -80,10 +80,6 @@ def test_non_finite_state_is_a_fault(where, bad, wheel):
         s(0.25, angles, speeds, AT_REST)
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError,
-                   reason="an infinite wheel angle makes the odometry's heading infinite, and math.cos(inf) "
-                          "raises ValueError before the step's check (the hardware layer rejects such frames "
-                          "first, so the daemon never meets it)")
 @pytest.mark.parametrize("bad", [math.inf, -math.inf], ids=["inf", "-inf"])
 def test_infinite_wheel_angle_is_a_fault(bad):
     s = step()
@@ -113,7 +109,7 @@ def test_clamp_alone_passes_nan_through():
 
 anything = st.floats(allow_nan=True, allow_infinity=True, width=64)
 vec3 = st.tuples(anything, anything, anything)
-angle = st.one_of(st.floats(-1e300, 1e300), st.just(math.nan))  # not infinite: see the xfail above
+angle = st.one_of(st.floats(-1e300, 1e300), st.just(math.nan), st.just(math.inf), st.just(-math.inf))
 
 
 @given(st.tuples(angle, angle, angle), vec3, vec3, vec3)

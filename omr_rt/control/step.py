@@ -48,6 +48,9 @@ class ControlStep:
         self.torque_limit_nm = torque_limit_nm
 
     def __call__(self, t: float, wheel_angles: Vec3, wheel_speeds: Vec3, reference: Reference) -> StepResult:
+        if not math.isfinite(wheel_angles[0] + wheel_angles[1] + wheel_angles[2] + wheel_speeds[0] + wheel_speeds[1]
+                             + wheel_speeds[2]):
+            raise ControlFault(f"NaN or infinity in state or command at t = {t:.3f} s")
         q, qdot = self.odometry.update(wheel_angles, wheel_speeds)
         out = self.controller.update(q, qdot, reference)
         tau = clamp(out.tau, self.torque_limit_nm)
