@@ -136,13 +136,13 @@ def rms_over(errors, steps):
 
 def test_the_identified_robot_tracks_the_daisy_better(capsys, runs, lockstep_log, tmp_path):
     """The same BV daisy on the mismatched plant, over localcan in lockstep: nominal [robot], then the
-    identified one, both starting on the reference at rest."""
+    identified one, both entering it by the shaped approach from rest."""
     assert main(["identify", str(lockstep_log), "--write-config", str(tmp_path / "robot.toml")]) == 0
     capsys.readouterr()
     robot = (tmp_path / "robot.toml").read_text()
-    start = "[simulation]\ninitial_pose = [0.84, 0.5, 1.0]\n"  # q_d(0) of eq. (41)
-    nominal = record(tmp_path, "nominal", MISMATCH + start, duration=25)
-    better = record(tmp_path, "identified", MISMATCH + start + robot, duration=25)
+    # entered by the shaped approach (the built-in default), so both start on the reference
+    nominal = record(tmp_path, "nominal", MISMATCH, "--trajectory", "daisy", duration=25)
+    better = record(tmp_path, "identified", MISMATCH + robot, "--trajectory", "daisy", duration=25)
     # in lockstep the loop may outrun its logger on a loaded machine, which then drops whole steps:
     # compare the steps both logs hold
     errors_before, errors_after = tracking_errors(nominal), tracking_errors(better)
@@ -156,13 +156,14 @@ def test_the_identified_robot_tracks_the_daisy_better(capsys, runs, lockstep_log
 
 @pytest.fixture(scope="module")
 def short_lockstep_log(runs):
-    return record(runs, "short", "", duration=4)
+    return record(runs, "short", "", "--trajectory", "daisy", duration=4)
 
 
 def test_bad_input_gets_one_line_and_exit_2(capsys, runs, short_lockstep_log, tmp_path):
     still = record(runs, "still", "[trajectory]\nname = \"constant\"\n[trajectory.constant]\npose = [0.0, 0.0, 0.0]\n",
-                   duration=2)
-    ct = record(runs, "ct", "", "--controller", "ct", duration=3)
+                   "--trajectory", "constant", duration=2)
+    ct = record(runs, "ct", "[trajectory]\napproach = \"none\"\n", "--controller", "ct", "--trajectory", "daisy",
+                duration=3)
     cut = tmp_path / "cut.mcap"
     data = short_lockstep_log.read_bytes()
     cut.write_bytes(data[:len(data) // 2])
