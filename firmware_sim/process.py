@@ -169,7 +169,10 @@ class Simulator:
             encoder_every = 1
         else:
             step = FIRMWARE_TICK_S
-            clock = RealtimeClock(step, stop=stop)
+            sim = self.config.firmware_sim
+            # the boards' own clock: it ticks its 1 ms by their crystal, drifting against the host's
+            clock = RealtimeClock(step * (1.0 + sim.clock_drift_ppm * 1e-6), stop=stop, align=sim.phase_s is not None,
+                                  phase_s=sim.phase_s or 0.0)
             encoder_every = self._every(self.config.boards.encoder_period_s, step)
         heartbeat_every = self._every(self.config.boards.heartbeat_period_s, step)
         set_timer_slack(1000)

@@ -61,6 +61,10 @@ class LogFeed:
         now = self.steps * self.dt_s if self.lockstep else message["timestamp"]
         self.hw.handle_record(frame_record(message), now)
 
+    def data_age(self, sent_stamp: float) -> float:
+        """How old the oldest estimate in use was at ``sent_stamp`` [s], as the daemon's component says."""
+        return self.hw.data_age(sent_stamp)
+
 
 def report(path, bitrate: int | None = None) -> dict:
     """The summary keys of ``omr-rt run --json``, from a log, plus what only a log can tell."""
@@ -71,6 +75,7 @@ def report(path, bitrate: int | None = None) -> dict:
     first_stamp = last_stamp = None
     events, faults, commands = [], [], []
     step_torques = 0  # Set_Input_Torque frames since the last control step
+    torque_stamp = 0.0  # the bus time of the last of them
     for topic, _, msg in log.messages():
         if stats is None:  # the run's metadata precedes every message
             info = log.run_info
@@ -80,6 +85,8 @@ def report(path, bitrate: int | None = None) -> dict:
             stats.add_state(msg["t"], tuple(msg["q"]), tuple(msg["qdot"]), tuple(msg["q_d"]), tuple(msg["tau"]))
             # a step's commands are the torque frames just before its state (not arming's zeros)
             stats.frames["torque_commands"] += min(3, step_torques)
+            if step_torques:  # as the daemon measures it: the step's send against its estimates' bus times
+                stats.add_data_age(feed.data_age(torque_stamp) * 1e6)
             step_torques = 0
             feed.steps += 1
         elif topic == TIMING_TOPIC:
@@ -91,7 +98,9 @@ def report(path, bitrate: int | None = None) -> dict:
                 feed.received(msg)
             else:
                 tx += 1
-                step_torques += msg["id"] & 0x1F == cs.SetInputTorque.CMD
+                if msg["id"] & 0x1F == cs.SetInputTorque.CMD:
+                    step_torques += 1
+                    torque_stamp = msg["timestamp"]
             bits += frame_bits(0 if msg["is_rtr"] else msg["dlc"])
             stamp = msg["timestamp"]
             first_stamp = stamp if first_stamp is None else min(first_stamp, stamp)

@@ -10,7 +10,7 @@ from __future__ import annotations
 from ..canbus.budget import MAX_LOAD, Budget, Flow, bus_budget
 from ..errors import ConfigError
 from .schema import (APPROACHES, AT_END, AXES, CONTROLLER_KINDS, FRAMES, INTEGRATOR_NAMES, ON_FAULT, ON_LOG_FAILURE,
-                     ON_START, REFERENCE_NAMES, TORQUE_FRAME_BYTES, Config)
+                     ON_START, REFERENCE_NAMES, TICKS, TORQUE_FRAME_BYTES, Config)
 
 
 def _one_of(where: str, value, choices) -> None:
@@ -115,6 +115,10 @@ def check_firmware_sim(config: Config) -> None:
     f = config.firmware_sim
     _non_negative("[firmware_sim]", f, ("watchdog_timeout_s", "velocity_noise_rev_s", "encoder_cpr"))
     _positive("[firmware_sim]", f, ("torque_limit_nm", "plant_step_s", "lockstep_step_s"))
+    if abs(f.clock_drift_ppm) > 10_000:
+        raise ConfigError(f"[firmware_sim] clock_drift_ppm must be within +-10000, got {f.clock_drift_ppm}")
+    if f.phase_s is not None and not 0 <= f.phase_s < 0.001:
+        raise ConfigError(f"[firmware_sim] phase_s must be in [0, 0.001) s, got {f.phase_s}")
     encoder = config.boards.encoder_period_s
     if encoder and f.plant_step_s > encoder + 1e-12:
         raise ConfigError("[firmware_sim] plant_step_s must not exceed [boards] encoder_period_s")
@@ -146,6 +150,9 @@ def check_daemon(config: Config) -> None:
     _positive("[daemon]", d, ("stop_timeout_s", "max_send_failure_s"))
     _non_negative("[daemon]", d, ("send_retries", "safe_stop_retry_s"))
     _one_of("[daemon] on_fault", d.on_fault, ON_FAULT)
+    _one_of("[daemon] tick", d.tick, TICKS)
+    if not 0 <= d.phase_guard_s < 0.5 / d.rate_hz:
+        raise ConfigError(f"[daemon] phase_guard_s must be >= 0 and below half a period, got {d.phase_guard_s}")
     if d.send_retries > 10:
         raise ConfigError(f"[daemon] send_retries must be at most 10 (a tick has to end), got {d.send_retries}")
 

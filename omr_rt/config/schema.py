@@ -24,6 +24,7 @@ REFERENCE_NAMES = TRAJECTORY_NAMES + ("path",)  # [trajectory] name: an analytic
 ON_FAULT = ("exit", "latch")
 FRAMES_OF_VELOCITY = ("body", "world")
 ON_START = ("hold", "trajectory")
+TICKS = ("phase_locked", "fixed")
 ON_LOG_FAILURE = ("continue", "stop")
 TORQUE_FRAME_BYTES = (4, 8)
 
@@ -233,6 +234,11 @@ class FirmwareSimConfig:
     velocity_noise_rev_s: float = 0.0  # std dev of velocity estimate noise
     seed: int = 1
     faults: list[str] = field(default_factory=list)  # fault specs, as firmware-sim --fault (README)
+    # the boards' own 1 ms clock, free-running as real boards' are: drift against the host's [ppm], and
+    # (set) a start on whole milliseconds of the host's monotonic clock plus phase_s [s], as the daemon's
+    # fixed ticks start, so that a test sets the phase between the two; unset: wherever it starts
+    clock_drift_ppm: float = 0.0
+    phase_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -251,11 +257,18 @@ class DaemonConfig:
     max_wheel_speed_rad_s: float = 200.0  # faster estimates are implausible: rejected
     max_inconsistent_per_s: int = 20  # FAULT above this many inconsistent estimates of a node in 1 s
     max_encoder_loss: float = 0.5  # FAULT when this fraction of ticks (over ~1 s) lacks fresh data
-    sched_fifo_priority: int = 0  # 1-99 asks for SCHED_FIFO; 0 leaves SCHED_OTHER
-    cpu_affinity: list[int] = field(default_factory=list)  # e.g. [1]; empty: any CPU
-    lock_memory: bool = False  # mlockall
+    # real time as ros2_control's controller manager sets it up, each step tried and, where the system
+    # refuses (no CAP_SYS_NICE, one CPU, a container), a warning: SCHED_FIFO (0: SCHED_OTHER), the loop
+    # pinned (negative: from the end, [-1] the last CPU; []: any), its memory locked, sleep-then-spin
+    sched_fifo_priority: int = 50
+    cpu_affinity: list[int] = field(default_factory=lambda: [-1])
+    lock_memory: bool = True  # mlockall
     timer_slack_ns: int = 1000
-    spin_s: float = 0.0  # sleep to this long before each deadline, then spin (handling frames as they arrive)
+    spin_s: float = 0.0003  # sleep to this long before each deadline, then spin (handling frames as they arrive)
+    # TICKS: "phase_locked" places each deadline phase_guard_s after the last board's estimate is due
+    # (falling back to a fixed period while the estimates have no stable phase); "fixed": a fixed period
+    tick: str = "phase_locked"
+    phase_guard_s: float = 60e-6
     freeze_gc: bool = True  # no garbage collection inside the running loop
     status_interval_s: float = 5.0  # systemd STATUS= updates
     # what an armed daemon does (ON_START): "hold" the pose where it armed until told otherwise, or

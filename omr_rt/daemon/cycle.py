@@ -16,12 +16,14 @@ place that sends them. How it got there decides what comes after:
 
 from __future__ import annotations
 
+import time
 import traceback
 from dataclasses import dataclass
 
 from ..errors import ControlFault, OmrError
 from ..realtime import setup as rt
 from ..realtime.clocks import RealtimeClock
+from ..realtime.phaselock import PhaseLockedClock
 from .phases import Arming, Fresh
 from .running import Running
 
@@ -114,13 +116,27 @@ class ArmingCycle:
                        lambda: daemon.stop_requested)
 
     def _control_clock(self):
-        daemon, hw = self.daemon, self.daemon.hw
+        daemon, hw, d = self.daemon, self.daemon.hw, self.daemon.config.daemon
         if daemon.options.lockstep:
             clock = daemon.lockstep_clock
             clock.ready, clock.pump = _NewEstimates(hw), hw.wait
             hw.request_encoders()
             return clock
-        return RealtimeClock(daemon.period, daemon.config.daemon.spin_s, poll=hw.read, stop=daemon.stop_now)
+        if d.tick == "phase_locked":
+            fresh = _NewEstimates(hw)
+
+            def arrival():  # the last node's newest estimate, from bus time to the monotonic clock
+                return hw.newest_estimates() - (time.time() - time.monotonic()) if fresh() else None
+
+            def said(locked: bool) -> None:
+                daemon.event("info" if locked else "warning", "tick",
+                             f"locked to the boards' encoder phase ({d.phase_guard_s * 1e6:.0f} us after the last "
+                             "node's estimate)" if locked else
+                             "the boards' estimates have no stable phase: ticking at a fixed period")
+
+            return PhaseLockedClock(daemon.period, arrival, guard_s=d.phase_guard_s, spin_s=d.spin_s, poll=hw.read,
+                                    stop=daemon.stop_now, on_lock=said)
+        return RealtimeClock(daemon.period, d.spin_s, poll=hw.read, stop=daemon.stop_now, align=True)
 
     def _safe_stop(self, kind: str, estop: bool, after: str) -> str:
         """Zero torque and IDLE to every axis (the only place that sends them); what follows."""

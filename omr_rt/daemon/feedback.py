@@ -23,6 +23,7 @@ class AxisFeedback:
     wheel_angle_rad: float = 0.0
     wheel_speed_rad_s: float = 0.0
     encoder_time: float = -math.inf
+    encoder_stamp: float = 0.0  # the newest accepted estimate's bus timestamp (time.time() domain) [s]
     encoder_count: int = 0  # estimates accepted so far
     axis_state: int = cs.AxisState.UNDEFINED
     axis_error: int = 0

@@ -70,6 +70,7 @@ class OdriveAxes:
         self.send_retries = send_retries
         self.send_failing_since: float | None = None
         self.last_send_error = ""
+        self.sent_stamp = 0.0  # when the last frames went out (time.time() domain) [s]
         pad = b"\0" * (cfg.torque_frame_bytes - 4)
         self._torque_pad = pad
         self._torque_ids = tuple(cs.arbitration_id(n, _TORQUE) for n in self.node_ids)
@@ -144,6 +145,7 @@ class OdriveAxes:
             axis.wheel_angle_rad = pos * _TWO_PI / gear
             axis.wheel_speed_rad_s = vel * _TWO_PI / gear
             axis.encoder_time = now
+            axis.encoder_stamp = stamp if stamp > 0 else time.time()
             axis.encoder_count += 1
         elif cmd == _HEARTBEAT:
             try:
@@ -228,7 +230,8 @@ class OdriveAxes:
             self.last_send_error = str(exc)
         if sent:
             self.tx += sent
-            self.tap(TX, records[:sent], stamp if stamp is not None else time.time())
+            self.sent_stamp = stamp = stamp if stamp is not None else time.time()
+            self.tap(TX, records[:sent], stamp)
         return records[sent:]
 
     def _send_frames(self, records) -> None:
@@ -257,6 +260,18 @@ class OdriveAxes:
 
     def encoders_fresh(self, now: float, max_age_s: float) -> bool:
         return all(now - a.encoder_time < max_age_s for a in self.feedback)
+
+    def data_age(self, sent_stamp: float | None = None) -> float:
+        """How old the oldest estimate in use was when the last frames went out (or at
+        ``sent_stamp``, a log's) [s]: from the estimate's bus time to the send. Real-time safe."""
+        a, b, c = self.feedback
+        sent = self.sent_stamp if sent_stamp is None else sent_stamp
+        return sent - min(a.encoder_stamp, b.encoder_stamp, c.encoder_stamp)
+
+    def newest_estimates(self) -> float:
+        """The bus time [s] of the last of the axes' newest estimates (the last node's arrival)."""
+        a, b, c = self.feedback
+        return max(a.encoder_stamp, b.encoder_stamp, c.encoder_stamp)
 
     def send_failing_for(self) -> float:
         """How long sends have been failing [s]; 0 while they go out. Real-time safe."""

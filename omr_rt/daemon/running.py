@@ -97,11 +97,13 @@ class Running(Phase):
         crew.stats.frames["torque_commands"] += 3 if self.sent else 0
         crew.stats.add_state(r.t, r.q, r.qdot, ref.q, r.tau)
         crew.stats.add_timing(lateness_s * 1e6, compute_s * 1e6, missed)
+        age_us = crew.hw.data_age() * 1e6
+        crew.stats.add_data_age(age_us)
         if crew.log is not None:
             wall = time.time_ns()
             crew.log.add(state_record(wall, r.t, r.q, r.qdot, ref.q, ref.qdot, ref.qddot, r.tau, out.tau_ct,
                                       out.tau_lv, out.f, out.a))
-            crew.log.add(timing_record(wall, tick, lateness_s * 1e6, compute_s * 1e6, missed))
+            crew.log.add(timing_record(wall, tick, lateness_s * 1e6, compute_s * 1e6, missed, age_us))
         self._report_sends()
         t_next = next_tick * period
         for command in crew.commands():

@@ -9,7 +9,7 @@ and ``mcap cat --json`` decode them with no code of this project):
   /omr/state    per control step: t, q, qdot, q_d, qdot_d, qddot_d, tau, tau_ct, tau_lv, f, a
   /can/rx       every frame received, fields as ROS 2 can_msgs/msg/Frame plus the bus timestamp
   /can/tx       every frame sent
-  /omr/timing   per tick: tick, wake_latency_us, compute_us, missed
+  /omr/timing   per tick: tick, wake_latency_us, compute_us, missed, data_age_us
   /omr/events   lifecycle and faults: t, level, event, detail
   /omr/commands every request to the command socket: t, source, command, answer
 
@@ -79,6 +79,7 @@ TIMING_SCHEMA = {
         "wake_latency_us": {"type": "number", "description": "wake-up lateness after the deadline"},
         "compute_us": {"type": "number", "description": "read + update + write"},
         "missed": {"type": "integer", "description": "ticks skipped before this one"},
+        "data_age_us": {"type": "number", "description": "age of the oldest estimate used, when the torques went out"},
     },
 }
 EVENT_SCHEMA = {
@@ -187,6 +188,7 @@ class TimingRecord(NamedTuple):
     wake_latency_us: float
     compute_us: float
     missed: int
+    data_age_us: float
 
 
 class EventRecord(NamedTuple):
@@ -222,8 +224,9 @@ def state_record(wall_ns: int, t: float, q, qdot, q_d, qdot_d, qddot_d, tau, tau
     return (STATE, wall_ns, t, q, qdot, q_d, qdot_d, qddot_d, tau, tau_ct, tau_lv, f, a)
 
 
-def timing_record(wall_ns: int, tick: int, wake_latency_us: float, compute_us: float, missed: int) -> tuple:
-    return (TIMING, wall_ns, tick, wake_latency_us, compute_us, missed)
+def timing_record(wall_ns: int, tick: int, wake_latency_us: float, compute_us: float, missed: int,
+                  data_age_us: float) -> tuple:
+    return (TIMING, wall_ns, tick, wake_latency_us, compute_us, missed, data_age_us)
 
 
 def event_record(wall_ns: int, t: float, level: str, event: str, detail: str) -> tuple:

@@ -28,6 +28,7 @@ from pathlib import Path
 
 from ..canbus.frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_RTR
 from ..errors import LogError
+from ..realtime.setup import resolve_cpus
 from . import layout
 from .layout import (COMMAND, COMMANDS_TOPIC, EVENT, EVENTS_TOPIC, FRAMES_RECEIVED, FRAMES_SENT, METADATA, RUN_METADATA,
                      RX_TOPIC, STATE, STATE_TOPIC, TIMING, TIMING_TOPIC, TX_TOPIC, frame_message, state_message)
@@ -96,7 +97,8 @@ def write_records(writer: LogWriter, records) -> None:
         elif kind == TIMING:
             timing = layout.decode(rec)
             writer.add(TIMING_TOPIC, timing.wall_ns, {"tick": timing.tick, "wake_latency_us": timing.wake_latency_us,
-                                                      "compute_us": timing.compute_us, "missed": timing.missed})
+                                                      "compute_us": timing.compute_us, "missed": timing.missed,
+                                                      "data_age_us": timing.data_age_us})
         elif kind == EVENT:
             e = layout.decode(rec)
             writer.add(EVENTS_TOPIC, e.wall_ns, {"t": e.t, "level": e.level, "event": e.event, "detail": e.detail})
@@ -109,9 +111,9 @@ def write_records(writer: LogWriter, records) -> None:
 
 
 def background_cpus(loop_cpus) -> set[int]:
-    """The CPUs for background work: all but the loop's, unless that leaves none."""
+    """The CPUs for background work: all but the loop's (negative: from the end), unless that leaves none."""
     every = set(range(os.cpu_count() or 1))
-    return (every - set(loop_cpus)) or every
+    return (every - resolve_cpus(loop_cpus)) or every
 
 
 def logger_main(sock: socket.socket, files_args: tuple, loop_cpus=()) -> int:

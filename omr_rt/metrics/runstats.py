@@ -23,10 +23,15 @@ class RunStats:
         self.summary = SummaryAccumulator(controller, trajectory, period_s, lower, upper)
         self.latency = Histogram()
         self.compute = Histogram()
+        self.data_age = Histogram()
         self.ticks = self.deadline_misses = self.skipped_ticks = 0
         self.frames = {"rx": 0, "tx": 0, "invalid": 0, "dropped": 0, "torque_commands": 0, "foreign": 0,
                        "inconsistent": 0, "send_errors": 0}
         self._block = array("d")  # SUMMARY_BLOCK rows of _FIELDS floats
+
+    def add_data_age(self, data_age_us: float) -> None:
+        """The age of the oldest estimate a tick used, when its torques went out. Real-time safe."""
+        self.data_age.add(data_age_us)
 
     def add_timing(self, wake_latency_us: float, compute_us: float, missed: int) -> None:
         """One tick: a deadline miss is a wake-up later than half a period. Real-time safe."""
@@ -66,6 +71,7 @@ class RunStats:
             "skipped_ticks": self.skipped_ticks,
             "wake_latency_us": self.latency.summary(),
             "compute_us": self.compute.summary(),
+            "data_age_us": self.data_age.summary(),
             "frames": dict(self.frames),
         })
         out.update(extra)

@@ -36,23 +36,28 @@ class RealtimeClock:
 
     def __init__(self, period_s: float, spin_s: float = 0.0, poll: Callable[[], object] | None = None,
                  monotonic: Callable[[], float] = time.monotonic,
-                 sleep: Callable[[float], None] = sleep_until, stop: Callable[[], bool] = lambda: False):
+                 sleep: Callable[[float], None] = sleep_until, stop: Callable[[], bool] = lambda: False,
+                 align: bool = False, phase_s: float = 0.0):
         self.period_s = period_s
         self.spin_s = spin_s
         self.poll = poll
         self.monotonic = monotonic
         self.sleep = sleep
         self.stop = stop
+        self.align = align  # deadlines on whole periods of the monotonic clock (shared by processes)
+        self.phase_s = phase_s  # added to every deadline [s]
         self.origin = 0.0
 
     def start(self) -> None:
-        self.origin = self.monotonic()
+        now = self.monotonic()
+        # aligned: the first whole period ahead, so that two processes' ticks keep a set phase
+        self.origin = (now // self.period_s + 1) * self.period_s if self.align else now
 
     def deadline(self, tick: int) -> float:
-        return self.origin + tick * self.period_s
+        return self.origin + self.phase_s + tick * self.period_s
 
     def wait(self, tick: int) -> bool:
-        deadline = self.origin + tick * self.period_s
+        deadline = self.origin + self.phase_s + tick * self.period_s
         self.sleep(deadline - self.spin_s)
         poll, monotonic = self.poll, self.monotonic
         while (now := monotonic()) < deadline:
@@ -64,11 +69,11 @@ class RealtimeClock:
         return tick * self.period_s
 
     def lateness(self, tick: int, now: float) -> float:
-        return now - (self.origin + tick * self.period_s)
+        return now - (self.origin + self.phase_s + tick * self.period_s)
 
     def advance(self, tick: int, done: float) -> tuple[int, int]:
         """The next tick whose deadline is still ahead of ``done``, and how many were skipped."""
-        passed = int((done - self.origin) / self.period_s)  # the last tick whose deadline is behind us
+        passed = int((done - self.origin - self.phase_s) / self.period_s)  # the last deadline behind us
         missed = passed - tick if passed > tick else 0
         return tick + 1 + missed, missed
 

@@ -43,9 +43,15 @@ def set_fifo(priority: int) -> str | None:
     return None
 
 
+def resolve_cpus(cpus) -> set[int]:
+    """CPU numbers with negative ones counted from the end ([-1]: the last CPU)."""
+    count = os.cpu_count() or 1
+    return {c % count if c < 0 else c for c in cpus}
+
+
 def set_affinity(cpus) -> str | None:
     try:
-        os.sched_setaffinity(0, set(cpus))
+        os.sched_setaffinity(0, resolve_cpus(cpus))
     except (OSError, AttributeError, ValueError) as exc:
         return f"CPU affinity {sorted(cpus)} not set: {exc}"
     return None
@@ -65,6 +71,8 @@ def set_up(timer_slack_ns: int, cpu_affinity=(), lock: bool = False, fifo_priori
     steps = [set_timer_slack(timer_slack_ns)]
     if cpu_affinity:
         steps.append(set_affinity(cpu_affinity))
+        if (os.cpu_count() or 1) < 2:
+            steps.append("one CPU: the logger and the command server share the loop's CPU")
     if lock:
         steps.append(lock_memory())
     if fifo_priority:

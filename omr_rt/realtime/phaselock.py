@@ -1,0 +1,71 @@
+"""Ticks locked to the boards' encoder stream: the deadline just after the data it will use.
+
+The boards send their estimates on their own 1 ms tick; on unrelated clocks a
+fixed-period loop uses data anywhere from 0 to one period old. A
+:class:`PhaseLockedClock` measures, after each tick, how old the last node's
+newest estimate was at the deadline (``arrival()``: its time on the monotonic
+clock, or None while some node has sent nothing newer), and moves the phase
+of its deadlines so that this age settles at ``guard_s`` (room for the spread
+between nodes and their jitter). Like a PLL's loop filter: the error, wrapped
+into half a period, moves the phase by ``gain`` of itself per tick, at most
+``max_step`` of a period, so every period stays within [1 - max_step,
+1 + max_step] of the configured one (no drift, no bursts, never two ticks in
+one period) and a board whose phase jumps (a reboot) is caught again within a
+few dozen ticks. The period is the configured one; only its phase follows.
+
+The errors' spread over about a second (``max_jitter_s``) says whether there is
+a phase to lock to: past it the clock holds its phase (a fixed period) and
+``locked`` is False; it locks again once the stream has settled. Arithmetic
+only: real-time safe.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Callable
+
+from .clocks import RealtimeClock
+from .setup import sleep_until
+
+
+class PhaseLockedClock(RealtimeClock):
+    def __init__(self, period_s: float, arrival: Callable[[], float | None], guard_s: float = 50e-6,
+                 gain: float = 0.05, max_step: float = 0.05, max_jitter_s: float | None = None,
+                 spin_s: float = 0.0, poll=None, monotonic: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = sleep_until, stop: Callable[[], bool] = lambda: False,
+                 on_lock: Callable[[bool], None] | None = None):
+        super().__init__(period_s, spin_s, poll, monotonic, sleep, stop, align=False)
+        self.arrival = arrival
+        self.guard_s, self.gain = guard_s, gain
+        self.max_step_s = max_step * period_s
+        self.max_jitter_s = max_jitter_s if max_jitter_s is not None else 0.2 * period_s
+        self.on_lock = on_lock or (lambda locked: None)
+        self.locked = False
+        self.samples = 0
+        self.mean = 0.0  # of the error [s], over about a second
+        self.spread = period_s  # its standard deviation [s]
+        self._weight = min(1.0, period_s)  # per tick: a time constant of one second
+
+    def advance(self, tick: int, done: float) -> tuple[int, int]:
+        arrival = self.arrival()
+        if arrival is not None:
+            self._track(self.origin + self.phase_s + tick * self.period_s - arrival)
+        return super().advance(tick, done)
+
+    def _track(self, age: float) -> None:
+        """One measurement: the last node's data was ``age`` [s] old at the deadline."""
+        period = self.period_s
+        error = (age - self.guard_s + 0.5 * period) % period - 0.5 * period  # wrapped into [-T/2, T/2)
+        self.samples += 1
+        w = max(self._weight, 1.0 / self.samples)
+        deviation = error - self.mean
+        self.mean += w * deviation
+        self.spread = math.sqrt(max(0.0, (1.0 - w) * (self.spread ** 2 + w * deviation * deviation)))
+        steady = self.samples > 20 and self.spread < self.max_jitter_s
+        if steady != self.locked and (steady or self.spread > 1.5 * self.max_jitter_s):
+            self.locked = steady
+            self.on_lock(steady)
+        if self.locked or self.samples <= 20:
+            step = -self.gain * error
+            self.phase_s += max(-self.max_step_s, min(self.max_step_s, step))
