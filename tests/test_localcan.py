@@ -8,6 +8,7 @@ import subprocess
 import sys
 import threading
 import time
+import uuid
 import zlib
 from pathlib import Path
 
@@ -16,9 +17,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from omr_rt.canbus.frames import FLAG_BRS, FLAG_ESI, FLAG_EXTENDED, FLAG_FD, FLAG_RTR, accepts
 from omr_rt.canbus.localcan import bus as localcan
-from omr_rt.canbus.frames import FLAG_EXTENDED, accepts
-from omr_rt.canbus.localcan.bus import SLOTS, bus_directory
+from omr_rt.canbus.localcan.bus import bus_directory
+from omr_rt.canbus.localcan.ring import CRC_RESIDUE, MAX_BATCH, SLOTS, Reader, Ring, encode_slot
 
 MEMBER = str(Path(__file__).with_name("localcan_member.py"))
 
@@ -177,13 +179,94 @@ def test_a_bad_record_sends_nothing_of_its_batch(channel):
         with pytest.raises(can.CanOperationError, match="at most 8 data bytes"):
             tx.send_records([(1, 0, 1, b"a"), (2, 0, 9, b"123456789"), (3, 0, 1, b"c")])
         with pytest.raises(can.CanOperationError, match="at most 8 data bytes"):
-            tx.send(can.Message(arbitration_id=4, data=b"x" * 12, is_fd=True))
+            tx.send(can.Message(arbitration_id=4, data=b"x" * 12, is_fd=False))
         tx.send_records([(7, 0, 1, b"z")])
         assert [(r[1], r[4]) for r in rx.recv_records()] == [(7, b"z")]
 
 
-def _slot(ring, seq):
-    return localcan._SLOTS_AT + (seq & (SLOTS - 1)) * localcan.SLOT_SIZE
+@pytest.mark.parametrize("record, error", [
+    ((1, FLAG_FD, 65, b"x" * 65), "at most 64 data bytes"),
+    ((1, FLAG_FD | FLAG_RTR, 8, b""), "CAN FD has no remote frames"),
+    ((1, FLAG_BRS, 1, b"x"), "are CAN FD flags"),
+    ((1, FLAG_ESI, 1, b"x"), "are CAN FD flags"),
+    ((1, FLAG_RTR, 9, b""), "at most 8 data bytes"),
+])
+def test_a_frame_no_wire_carries_gets_one_clear_error(channel, record, error):
+    with can.Bus(interface="localcan", channel=channel) as rx, \
+            can.Bus(interface="localcan", channel=channel) as tx:
+        with pytest.raises(can.CanOperationError, match=f"^localcan: .*{error}"):
+            tx.send_records([(7, 0, 1, b"z"), record])
+        assert rx.recv_records() == []
+
+
+def test_fd_records_carry_64_bytes_and_are_padded_to_a_length_a_dlc_can_say(channel):
+    with can.Bus(interface="localcan", channel=channel) as rx, \
+            can.Bus(interface="localcan", channel=channel) as tx:
+        payload = bytes(range(64))
+        tx.send_records([(0x10, FLAG_FD, 64, payload), (0x11, FLAG_FD | FLAG_BRS | FLAG_ESI, 10, payload[:10]),
+                         (0x12, FLAG_FD | FLAG_EXTENDED, 0, b""), (0x13, 0, 8, payload[:8])])
+        got = [r[1:] for r in rx.recv_records()]
+        assert got == [(0x10, FLAG_FD, 64, payload),
+                       (0x11, FLAG_FD | FLAG_BRS | FLAG_ESI, 12, payload[:10] + b"\0\0"),
+                       (0x12, FLAG_FD | FLAG_EXTENDED, 0, b""), (0x13, 0, 8, payload[:8])]
+
+
+# -- the ring alone -------------------------------------------------------------------
+
+
+def test_a_slot_is_laid_out_byte_for_byte():
+    slot = encode_slot(0x0102030405060708, 0.5, 0xAABBCCDD, 0x1ABCDEF, FLAG_FD | FLAG_EXTENDED, 12, b"\x11\x22")
+    assert slot[:28] == bytes.fromhex("0807060504030201" "000000000000e03f" "efcdab01" "ddccbbaa" "09" "0c" "02" "00")
+    assert slot[28:92] == b"\x11\x22" + bytes(62)
+    assert len(slot) == 96 and int.from_bytes(slot[92:], "little") == zlib.crc32(slot[:92])
+    assert zlib.crc32(slot) == CRC_RESIDUE
+
+
+def test_the_ring_hands_every_reader_one_order_and_skips_its_own_unless_asked(tmp_path):
+    ring = Ring(tmp_path)
+    me, other = Reader(ring, me=1), Reader(ring, me=2)
+    assert ring.publish([(0x10, 0, 1, b"a"), (0x11, FLAG_RTR, 4, b"")], sender=1) > 0
+    stamp = ring.publish([(0x12, FLAG_FD, 12, bytes(12))], sender=2)
+    mine, theirs, with_own = [], [], []
+    assert other.collect(theirs, own_too=False) and me.collect(mine, own_too=False)
+    assert [r[1:] for r in theirs] == [(0x10, 0, 1, b"a"), (0x11, FLAG_RTR, 4, b"")]  # sender 1's
+    assert [r[1:] for r in mine] == [(0x12, FLAG_FD, 12, bytes(12))] and mine[0][0] == stamp  # sender 2's
+    late = Reader(ring, me=1)  # sees what is published after it was made, its own too if asked
+    ring.publish([(0x13, 0, 0, b"")], sender=1)
+    ring.publish([(0x14, 0, 0, b"")], sender=2)
+    assert late.collect(with_own, own_too=True, with_origin=True)
+    assert [(r[1], own) for r, own in with_own] == [(0x13, True), (0x14, False)]
+    assert ring.head == 5 and me.dropped == other.dropped == late.dropped == 0
+    ring.close()
+
+
+def test_a_batch_is_at_most_max_batch_frames_and_a_slot_at_most_64_bytes(tmp_path):
+    ring = Ring(tmp_path)
+    with pytest.raises(ValueError, match=f"at most {MAX_BATCH}"):
+        ring.publish([(1, 0, 0, b"")] * (MAX_BATCH + 1), sender=1)
+    with pytest.raises(ValueError, match="a slot holds 64"):
+        ring.publish([(1, 0, 0, b""), (2, FLAG_FD, 65, bytes(65))], sender=1)
+    assert ring.head == 0  # nothing of either batch was published
+    ring.close()
+
+
+def test_a_slot_overwritten_mid_read_by_a_lapping_writer_is_counted_exactly(tmp_path):
+    """The reader is exactly one ring behind: its next slot is not lapped by the head yet, but a
+    writer in the middle of a batch has already written the frame one lap on into it."""
+    ring = Ring(tmp_path)
+    reader, frames = Reader(ring, me=1), []
+    for start in range(0, SLOTS, MAX_BATCH):
+        ring.publish([(5, 0, 4, struct.pack("<I", k)) for k in range(start, start + MAX_BATCH)], sender=2)
+    assert ring.head == SLOTS
+    ring.store(SLOTS, encode_slot(SLOTS, 1.0, 2, 5, 0, 4, struct.pack("<I", SLOTS)))  # head not moved yet
+    assert reader.collect(frames)
+    assert reader.dropped == 1 and len(frames) == SLOTS - 1
+    with ring.locked():
+        ring.move_head(SLOTS + 1)  # the writer finishes its batch
+    assert reader.collect(frames)
+    assert [struct.unpack("<I", r[4])[0] for r in frames] == list(range(1, SLOTS + 1))
+    assert reader.dropped == 1 and len(frames) + reader.dropped == SLOTS + 1
+    ring.close()
 
 
 def test_a_published_slot_that_is_not_valid_yet_is_held_back_not_skipped(channel):
@@ -191,19 +274,18 @@ def test_a_published_slot_that_is_not_valid_yet_is_held_back_not_skipped(channel
     (or caught mid-write: a bad CRC). It must wait for the slot, not skip it or hand it out."""
     with can.Bus(interface="localcan", channel=channel) as rx, \
             can.Bus(interface="localcan", channel=channel) as tx:
-        ring = tx._ring
+        ring = Ring(bus_directory(channel))  # the bus's own ring file, as a second writer sees it
         tx.send_records([(1, 0, 1, b"a")])
         assert [r[1] for r in rx.recv_records()] == [1]
-        head = localcan._U64.unpack_from(ring, localcan._HEAD_AT)[0]
-        body = localcan.BODY.pack(head, 1.0, 2, 7, 0, 1, b"b")
-        good = body + b"\0\0" + zlib.crc32(body).to_bytes(4, "little")
-        torn = good[:20] + bytes(len(good) - 20)
-        offset = _slot(ring, head)
-        ring[offset:offset + len(good)] = torn
-        localcan._U64.pack_into(ring, localcan._HEAD_AT, head + 1)
+        head = ring.head
+        good = encode_slot(head, 1.0, 7, 2, 0, 1, b"b")
+        ring.store(head, good[:20] + bytes(len(good) - 20))  # torn: the CRC fails
+        with ring.locked():
+            ring.move_head(head + 1)
         assert rx.recv_records() == [] and rx.recv(0.05) is None and rx.frames_dropped == 0
-        ring[offset:offset + len(good)] = good
+        ring.store(head, good)
         assert [(r[1], r[4]) for r in rx.recv_records()] == [(2, b"b")]
+        ring.close()
 
 
 def test_a_member_that_reads_without_blocking_gets_no_wakeups(channel):
@@ -212,25 +294,35 @@ def test_a_member_that_reads_without_blocking_gets_no_wakeups(channel):
         for k in range(50):
             tx.send_records([(k, 0, 0, b"")])
         assert len(poller.recv_records()) == 50
-        with pytest.raises(BlockingIOError):
-            poller._wake.recv(64)  # nothing queued: nobody woke it
+        assert tx.wakeups_sent == 0  # nobody was waiting: no wake-up was sent
+
+
+def _members_waiting(ring) -> int:
+    return bytes(ring.waiting).count(1)
 
 
 def test_a_blocked_receiver_is_woken_by_the_sender_not_by_its_poll_bound(channel, monkeypatch):
-    monkeypatch.setattr(localcan, "_WAIT_S", 30.0)  # a lost wake-up would now cost 30 s
+    monkeypatch.setattr(localcan, "POLL_BOUND_S", 30.0)  # a lost wake-up would now cost 30 s
     with can.Bus(interface="localcan", channel=channel) as rx, \
             can.Bus(interface="localcan", channel=channel) as tx:
+        ring = Ring(bus_directory(channel))
         for k in range(5):
             got = []
             waiter = threading.Thread(target=lambda: got.append(rx.recv(20.0)))
             waiter.start()
-            time.sleep(0.05)  # it is in poll() by now
+            deadline = time.monotonic() + 10.0
+            while _members_waiting(ring) == 0 and time.monotonic() < deadline:
+                time.sleep(0.001)
+            assert _members_waiting(ring) == 1  # rx waits now
             start = time.monotonic()
             tx.send(can.Message(arbitration_id=0x40 + k, data=b"", is_extended_id=False))
             waiter.join(10.0)
             assert got and got[0].arbitration_id == 0x40 + k
             assert time.monotonic() - start < 5.0
-            assert rx._ring[rx._flag] == 0  # no longer waiting
+            assert tx.wakeups_sent == k + 1 and _members_waiting(ring) == 0  # no longer waiting
+        tx.send(can.Message(arbitration_id=0x50, data=b"", is_extended_id=False))
+        assert tx.wakeups_sent == 5 and rx.recv(1.0).arbitration_id == 0x50
+        ring.close()
 
 
 def test_another_ring_layout_is_refused_in_one_line(channel):
@@ -241,15 +333,28 @@ def test_another_ring_layout_is_refused_in_one_line(channel):
     assert [p.name for p in folder.iterdir() if p.name.startswith("m-")] == []
 
 
+def test_a_ring_of_the_classical_layout_is_refused_in_one_line(channel):
+    """OMRLCAN2: 8192 slots of 64 bytes, as omr-rt made them before CAN FD."""
+    folder = bus_directory(channel)
+    old = bytearray(64 + 1024 + 8192 * 64)
+    old[:24] = b"OMRLCAN2" + struct.pack("<IIQ", 8192, 64, 17)
+    (folder / ".ring").write_bytes(bytes(old))
+    with pytest.raises(can.CanInitializationError,
+                       match=r"^localcan: .*\.ring has another layout \(an older omr-rt\?\); stop its members"):
+        can.Bus(interface="localcan", channel=channel)
+
+
 @settings(max_examples=300, deadline=None)
-@given(arbitration_id=st.integers(0, 0x1FFFFFFF), extended=st.booleans(),
+@given(arbitration_id=st.integers(0, 0x1FFFFFFF), extended=st.booleans(), fd=st.booleans(),
        filters=st.lists(st.fixed_dictionaries(
            {"can_id": st.integers(0, 0x1FFFFFFF), "can_mask": st.integers(0, 0x1FFFFFFF)},
            optional={"extended": st.booleans()}), max_size=3))
-def test_record_filters_follow_python_cans_rule(arbitration_id, extended, filters):
-    bus = can.Bus(interface="virtual", channel="filters-rule", can_filters=filters or None)
-    try:
-        msg = can.Message(arbitration_id=arbitration_id, is_extended_id=extended, data=b"")
-        assert accepts(filters, arbitration_id, FLAG_EXTENDED if extended else 0) == bus._matches_filters(msg)
-    finally:
-        bus.shutdown()
+def test_record_filters_follow_python_cans_rule(arbitration_id, extended, fd, filters):
+    """python-can's own filtering (a virtual bus with the filters) decides what passes."""
+    channel = "filters-" + uuid.uuid4().hex
+    with can.Bus(interface="virtual", channel=channel, can_filters=filters or None) as rx, \
+            can.Bus(interface="virtual", channel=channel) as tx:
+        tx.send(can.Message(arbitration_id=arbitration_id, is_extended_id=extended, is_fd=fd, data=b""))
+        passed = rx.recv(0) is not None
+    flags = (FLAG_EXTENDED if extended else 0) | (FLAG_FD if fd else 0)
+    assert accepts(filters, arbitration_id, flags) == passed
