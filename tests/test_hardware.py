@@ -90,3 +90,23 @@ def test_read_and_write_move_whole_ticks_of_frames_with_records_or_messages(chan
     finally:
         board.shutdown()
         host_bus.shutdown()
+
+
+@pytest.mark.parametrize("interface", ["localcan", "virtual"])
+def test_an_fd_frame_with_an_odrive_id_is_foreign(channel, interface):
+    """ODrive boards send classical frames only: an FD frame is not theirs, even with their id
+    and a valid payload, on the record path (localcan) and the message path (virtual) alike."""
+    board, host_bus = _bus_pair(channel, interface)
+    hw = OdriveAxes(host_bus, CanConfig())
+    try:
+        for node, fd in ((0, True), (1, False), (2, True)):
+            frame_id, data = cs.encode(node, cs.EncoderEstimates(0.5, 0.25))
+            board.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, is_fd=fd,
+                                   bitrate_switch=fd))
+        time.sleep(0.05)
+        hw.read()
+        assert (hw.rx, hw.foreign, hw.invalid) == (3, 2, 0)
+        assert hw.encoder_counts() == (0, 1, 0)
+    finally:
+        board.shutdown()
+        host_bus.shutdown()

@@ -33,13 +33,13 @@ from dataclasses import dataclass, field
 import can
 
 from ..canbus import cansimple as cs
-from ..canbus.frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_RTR, from_message, to_message
+from ..canbus.frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_FD, FLAG_RTR, from_message, to_message
 from ..config import CanConfig, Config
 from ..errors import BusError, ProtocolError
 
 RX, TX = 0, 1
 INCONSISTENT_KEPT = 256  # times of rejected estimates kept per axis
-_FOREIGN = FLAG_ERROR | FLAG_RTR | FLAG_EXTENDED
+_FOREIGN = FLAG_ERROR | FLAG_RTR | FLAG_EXTENDED | FLAG_FD  # ODrive boards send classical frames only
 _TWO_PI = cs.TWO_PI
 
 _ENCODER, _HEARTBEAT, _TORQUE = cs.EncoderEstimates.CMD, cs.Heartbeat.CMD, cs.SetInputTorque.CMD
