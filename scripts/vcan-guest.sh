@@ -1,12 +1,15 @@
 #!/bin/sh
 # Inside the VM (or on a host with SocketCAN): the simulator and the daemon over
-# socketcan on vcan0 in lockstep, candump beside them, then the check.
+# socketcan on vcan0 in lockstep, candump beside them, then the check; then the
+# bus contract suite (tests/test_back2back.py) on socketcan. Both decide the result.
 #   scripts/vcan-guest.sh OUT_DIR PROJECT_DIR
 set -u
 out="$1"; root="$2"; py="$root/.venv/bin/python"
 step() { echo "vcan-test: $*"; }
 if [ ! -e /sys/class/net/vcan0 ]; then
-  modprobe vcan && ip link add dev vcan0 type vcan || { echo "vcan-test: cannot create vcan0" > "$out/result"; exit 1; }
+  # MTU 72: vcan0 carries CAN FD frames too (a vcan0 made elsewhere keeps its MTU)
+  modprobe vcan && ip link add dev vcan0 type vcan && ip link set vcan0 mtu 72 \
+    || { echo "vcan-test: cannot create vcan0" > "$out/result"; exit 1; }
 fi
 ip link set up vcan0
 cd "$out"
@@ -23,7 +26,8 @@ lockstep_timeout_s = 60.0
 [logging]
 folder = "$out"
 TOML
-candump -L vcan0 > candump.log &
+# -r: a receive buffer that rides out the guest being starved (TCG on a loaded host); -d: say so if not
+candump -L -d -r 16777216 vcan0 > candump.log &
 candump_pid=$!
 step "daemon starting (lockstep, 3 s of simulated time)"
 "$py" -m omr_rt.cli.main run --config vcan.toml --lockstep --duration 3 --json --log "$out/run.mcap" \
@@ -45,6 +49,24 @@ kill -INT $candump_pid 2>/dev/null; wait $candump_pid 2>/dev/null
 "$py" "$root/scripts/vcan_check.py" "$out" > check.log 2>&1
 code=$?
 cat check.log
-tail -n 1 check.log > result
+hil="$(tail -n 1 check.log)"
+step "contract suite on socketcan (tests/test_back2back.py -k socketcan)"
+"$py" -m pytest -q -p no:cacheprovider --basetemp "$out/pytest" -k socketcan "$root/tests/test_back2back.py" \
+  > contract.log 2>&1
+contract=$?
+cat contract.log
+summary="$(grep -E '^[0-9]+ [a-z]+.* in [0-9.]+s' contract.log | tail -n 1 | sed -E 's/ in [0-9.]+s.*$//')"
+case "$summary" in
+  *passed*) ;;
+  *) [ $contract -eq 0 ] && contract=1 ;;  # no test passed (none ran, or all skipped): not a pass
+esac
+if [ $code -eq 0 ] && [ $contract -eq 0 ]; then
+  echo "$hil; socketcan contract: ${summary}" > result
+elif [ $code -eq 0 ]; then
+  echo "vcan-test: FAILED: socketcan contract: ${summary:-no summary} (see contract.log in the guest log)" > result
+else
+  echo "$hil; socketcan contract: ${summary:-no summary}" > result
+fi
+[ $code -eq 0 ] && code=$contract
 echo $code > result.code
 exit $code

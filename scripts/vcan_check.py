@@ -58,6 +58,9 @@ def main(out: Path) -> int:
         logged[topic[-2:]].append((f["timestamp"], f["id"], f["is_rtr"], bytes(f["data"])))
     if not log.finished:
         return fail(f"the MCAP log was not finished: {log.status()}")
+    drops = [line for line in (out / "candump.log").read_text().splitlines() if line.startswith("DROPCOUNT")]
+    if drops:
+        return fail(f"candump itself lost frames, so it cannot vouch for the log: {drops[-1]}")
     dumped = candump_frames(out / "candump.log")
     host = [f for f in dumped if f[2] or (f[1] & 0x1F) in HOST_COMMANDS]
     boards = [f for f in dumped if not (f[2] or (f[1] & 0x1F) in HOST_COMMANDS)]
