@@ -10,7 +10,6 @@ runs where /sys/class/net/vcan0 exists: on a robot computer, or in ``make test-v
 """
 
 import json
-import os
 import subprocess
 import sys
 import time
