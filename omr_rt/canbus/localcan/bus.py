@@ -1,35 +1,29 @@
 """``localcan``: a CAN bus shared by processes, for kernels without SocketCAN.
 
 ``can.Bus(interface="localcan", channel="NAME")`` joins bus NAME (python-can's
-``can.interface`` entry point). No root and no network: the bus lives in a
-private directory (mode 0700) under ``$OMR_LOCALCAN_DIR``,
-``$XDG_RUNTIME_DIR/omr-localcan`` or ``/tmp/omr-localcan-<uid>``. The wire is
-the shared ring of :mod:`.ring` (one order and one timestamp for every member,
-reads without a system call, exact loss counts in ``frames_dropped``); this
-module makes a python-can bus of it:
+``can.interface`` entry point); it lives in a private folder (mode 0700) under
+``$OMR_LOCALCAN_DIR``, ``$XDG_RUNTIME_DIR/omr-localcan`` or
+``/tmp/omr-localcan-<uid>``. The wire is the ring of :mod:`.ring` (one order and
+one timestamp for all, reads with no system call, loss counted in
+``frames_dropped``); this module makes a python-can bus of it:
 
 - Frames: classical CAN (8 data bytes, remote frames, extended ids) and CAN FD
-  as vcan carries it (64 data bytes, ``is_fd``, ``bitrate_switch``,
-  ``error_state_indicator``; an FD payload is padded with zeros to the next
-  length a DLC can say, as SocketCAN does). A bad frame raises
-  ``can.CanOperationError`` and nothing of its batch is sent.
+  as vcan carries it (64 bytes, ``is_fd``, ``bitrate_switch``,
+  ``error_state_indicator``; a payload padded with zeros to the next length a
+  DLC can say). A bad frame raises ``can.CanOperationError``; nothing of its
+  batch is sent. Filters follow python-can's rule.
 - Waiting: each member binds a Unix datagram socket (``m-PID-TOKEN-SLOT.sock``)
-  and owns a "waiting" byte (member slot SLOT) in the ring file. A receiver
-  with nothing to read sets its byte, looks once more and blocks in ``recv``;
-  after each batch a sender sends a one-byte wake-up to the members whose byte
-  is set and to nobody else (``wakeups_sent`` counts them), so a member that
-  reads without blocking (the daemon) costs senders nothing.
+  and owns "waiting" byte SLOT in the ring file. A receiver with nothing to
+  read sets it, looks once more and blocks in ``recv``; after each batch a
+  sender wakes the members whose byte is set and nobody else (``wakeups_sent``),
+  so a member that never blocks (the daemon) costs senders nothing.
 - Members join, leave and crash at any time: the kernel releases a dead
-  member's lock; a sender removes a socket file nobody listens on. Members see
-  the frames sent after they joined.
-- ``receive_own_messages`` echoes a member's own frames in bus order, with
-  ``is_rx`` False. Filters follow python-can's rule and are applied here.
-- ``busy_poll_us`` (default 0) spins that long before a receive blocks: lower
-  latency for a burnt core, as SocketCAN's busy polling.
-
-Beyond ``BusABC``: ``recv_records``/``send_records`` move frame records
-(:mod:`omr_rt.canbus.frames`) without building ``can.Message`` objects, for
-the daemon's real-time path; ``recv_batch``/``send_batch`` do it with messages.
+  member's lock; a sender removes a socket file nobody listens on.
+- ``receive_own_messages`` echoes own frames in bus order (``is_rx`` False);
+  ``busy_poll_us`` (default 0) spins that long before a receive blocks.
+- Beyond ``BusABC``: ``recv_records``/``send_records`` move frame records
+  (:mod:`omr_rt.canbus.frames`) with no ``can.Message``, for the daemon's
+  real-time path; ``recv_batch``/``send_batch`` do it with messages.
 """
 
 from __future__ import annotations
@@ -106,7 +100,6 @@ class LocalCanBus(BusABC):
         self.wakeups_sent = 0  # wake-ups this member sent to members waiting for frames
         self._dir = bus_directory(self.channel)
         self._token = secrets.randbits(32)
-        self._name = ""
         self._wake = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
         self._out: dict[str, tuple] = {}  # the other members by file name: (wake-up socket, member slot)
         self._generation = -1  # membership generation our peer list reflects
@@ -124,11 +117,10 @@ class LocalCanBus(BusABC):
                 self._wake.bind(str(self._dir / self._name))
                 self._reader = Reader(ring, self._token)  # frames sent from now on
                 ring.bump_generation()
-        except LayoutError as exc:
+        except BaseException as exc:
             self._close_resources()
-            raise can.CanInitializationError(f"localcan: {exc}; stop its members and remove {self._dir}") from exc
-        except BaseException:
-            self._close_resources()
+            if isinstance(exc, LayoutError):
+                raise can.CanInitializationError(f"localcan: {exc}; stop its members and remove {self._dir}") from exc
             raise
         self._sleep_s = 0.0  # the socket's receive timeout (SO_RCVTIMEO) [s]
         super().__init__(channel=channel, can_filters=can_filters, **kwargs)
@@ -149,13 +141,12 @@ class LocalCanBus(BusABC):
             conn.setblocking(False)
             try:
                 conn.connect(str(self._dir / name))
-            except OSError as exc:  # not a member of this kind of bus, or one that crashed:
+                self._out[name] = (conn, _member_slot(name))
+            except OSError as exc:  # a member that crashed (nobody listens on it), or not a member
                 conn.close()
-                if isinstance(exc, (ConnectionRefusedError, FileNotFoundError)):  # nobody listens on it
+                if isinstance(exc, (ConnectionRefusedError, FileNotFoundError)):
                     with contextlib.suppress(FileNotFoundError):
                         os.unlink(self._dir / name)
-                continue
-            self._out[name] = (conn, _member_slot(name))
 
     def send(self, msg: Message, timeout=None) -> None:
         self.send_records(((msg.arbitration_id, flags_of(msg), msg.dlc,
@@ -212,15 +203,13 @@ class LocalCanBus(BusABC):
 
     # -- receiving -----------------------------------------------------------------
 
-    def _collect(self, out, with_origin: bool) -> bool:
-        """Append the frames published since the last call that pass the filters to ``out``
-        (as ``(record, own)`` pairs if ``with_origin``); False if a published frame is not
-        visible yet (try again soon)."""
+    def _collect(self, out, own_too: bool, with_origin: bool) -> bool:
+        """As :meth:`Reader.collect`, for the frames that pass the filters."""
         filters = self._filters
         if not filters:
-            return self._reader.collect(out, self.receive_own_messages, with_origin)
+            return self._reader.collect(out, own_too, with_origin)
         arrived = []
-        visible = self._reader.collect(arrived, self.receive_own_messages, with_origin)
+        visible = self._reader.collect(arrived, own_too, with_origin)
         for item in arrived:
             record = item[0] if with_origin else item
             if accepts(filters, record[1], record[2]):
@@ -235,13 +224,13 @@ class LocalCanBus(BusABC):
             if self._pending:
                 out = [record for record, _ in self._pending]
                 self._pending.clear()
-            self._collect(out, False)
+            self._collect(out, self.receive_own_messages, False)
         return out
 
     def recv_batch(self) -> list:
         """Every frame that has arrived, in bus order, as messages, without blocking."""
         with self._recv_lock:
-            self._collect(self._pending, True)
+            self._collect(self._pending, self.receive_own_messages, True)
             out = [to_message(record, self.channel, not own) for record, own in self._pending]
             self._pending.clear()
         return out
@@ -267,9 +256,10 @@ class LocalCanBus(BusABC):
     def _recv_internal(self, timeout):
         deadline = None if timeout is None else time.monotonic() + timeout
         pending, waiting, slot = self._pending, self._ring.waiting, self._slot
+        collect = self._collect if self._filters else self._reader.collect  # the filters' pass, if any
         with self._recv_lock:
             while True:
-                visible = bool(pending) or self._collect(pending, True)
+                visible = bool(pending) or collect(pending, self.receive_own_messages, True)
                 if pending:
                     record, own = pending.popleft()
                     return to_message(record, self.channel, not own), True
@@ -282,7 +272,7 @@ class LocalCanBus(BusABC):
                 if self._busy_poll_s:
                     spin_end = time.monotonic() + min(self._busy_poll_s, remaining or self._busy_poll_s)
                     while time.monotonic() < spin_end and not pending:
-                        self._collect(pending, True)
+                        collect(pending, self.receive_own_messages, True)
                     if pending:
                         continue
                 # say we wait, then look again: a sender that publishes after this look sees the
@@ -290,7 +280,7 @@ class LocalCanBus(BusABC):
                 waiting[slot] = 1
                 try:
                     self._drain_wakeups()
-                    if not self._collect(pending, True) or pending:
+                    if not collect(pending, self.receive_own_messages, True) or pending:
                         continue
                     self._recv_lock.release()
                     wait = POLL_BOUND_S if remaining is None else min(POLL_BOUND_S, max(0.0, remaining))
@@ -306,8 +296,8 @@ class LocalCanBus(BusABC):
     def _close_resources(self) -> None:
         for conn, _ in self._out.values():
             conn.close()
-        self._wake.close()
         self._out.clear()
+        self._wake.close()
         if self._ring is not None:
             self._ring.close()
             self._ring = None

@@ -13,10 +13,10 @@ The file (``.ring`` in the bus folder; all integers little-endian)::
     64     MEMBERS "waiting" bytes, one per member slot (their meaning is the bus's)
     1088   SLOTS slots of SLOT_SIZE bytes; frame number n lives in slot n mod SLOTS
 
-A slot: sequence number (u64), send time (f64, seconds since the
-epoch), arbitration id (u32), sender token (u32), flags (u8), dlc (u8), data
-length (u8), 1 pad byte, data (64 s, zero-padded), CRC-32 of those first 92
-bytes (u32); the rest of the slot is spare.
+A slot: sequence number (u64), send time (f64, seconds since the epoch),
+arbitration id (u32), sender token (u32), flags (u8), dlc (u8), data length
+(u8), 1 pad byte, data (64 bytes, zero-padded), CRC-32 of those first 92 bytes
+(u32); the rest of the slot is spare.
 
 - Publishing (:meth:`Ring.publish`): under the bus lock (an exclusive ``flock``
   on ``.lock``), write each frame of a batch into the next slot, then move the
@@ -210,6 +210,8 @@ class Ring:
 class Reader:
     """One member's place in a ring: it reads the frames published after it was made.
     ``me`` is the sender token its own member publishes with."""
+
+    __slots__ = ("_shared", "me", "pos", "dropped")
 
     def __init__(self, ring: Ring, me: int):
         self._shared = ring._shared
