@@ -1,8 +1,16 @@
 """localcan's blocking round trip between two processes, beside python-can's ``virtual`` bus
-(two threads of one process) and a bare Unix datagram echo (the kernel's wake-up floor)."""
+(two threads of one process) and a bare Unix datagram echo (the kernel's wake-up floor).
+
+The two processes of each round trip, localcan's and the bare echo's, run pinned to the
+same two CPUs: where the scheduler puts them decides the figure (on one CPU a wake-up is a
+context switch of a few microseconds, across two an inter-processor interrupt of tens in a
+VM), so only pinned they compare. The rounds alternate, localcan then the echo, and the ratio
+is the median of each round's own ratio, so that load from outside hits both alike.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import socket
 import statistics
@@ -15,6 +23,23 @@ import can
 from .common import Row, median_of, peer, private_localcan
 
 END_ID = 0x7FF
+ROUNDS, TRIPS = 7, 1000
+
+
+def _two_cpus() -> tuple[int, int]:
+    """The CPUs for this process and its peer: two of those we may use (one twice if only one)."""
+    cpus = sorted(os.sched_getaffinity(0))
+    return cpus[0], cpus[-1]
+
+
+@contextlib.contextmanager
+def _pinned(cpu: int):
+    allowed = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, {cpu})
+    try:
+        yield
+    finally:
+        os.sched_setaffinity(0, allowed)
 
 
 def _round_trips(bus, count: int) -> float:
@@ -28,35 +53,69 @@ def _round_trips(bus, count: int) -> float:
     return statistics.median(samples) * 1e6
 
 
-def localcan_rtt(busy_us: float) -> float:
-    echo = peer("rtt", "echo", busy_us)
-    with can.Bus(interface="localcan", channel="rtt", busy_poll_us=busy_us) as bus:
-        value = median_of(lambda: _round_trips(bus, 1000), 5)
-        bus.send(can.Message(arbitration_id=END_ID, data=b"", is_extended_id=False))
-    echo.wait(10)
-    return value
+class LocalcanEcho:
+    """A :mod:`bench.can_peer` echo on CPU ``cpu`` and our end of its bus."""
+
+    def __init__(self, cpu: int, busy_us: float = 0.0):
+        self.proc = peer("rtt", "echo", busy_us)
+        os.sched_setaffinity(self.proc.pid, {cpu})
+        self.bus = can.Bus(interface="localcan", channel="rtt", busy_poll_us=busy_us)
+
+    def median_us(self, count: int = TRIPS) -> float:
+        return _round_trips(self.bus, count)
+
+    def close(self) -> None:
+        self.bus.send(can.Message(arbitration_id=END_ID, data=b"", is_extended_id=False))
+        self.bus.shutdown()
+        self.proc.wait(10)
+        self.proc.stdout.close(), self.proc.stdin.close()
 
 
-def unix_echo_rtt() -> float:
-    """Bare Unix datagram echo between two processes."""
-    folder = tempfile.mkdtemp()
-    a, b = (socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) for _ in range(2))
-    a.bind(f"{folder}/a"), b.bind(f"{folder}/b")
-    pid = os.fork()
-    if pid == 0:
-        while (data := b.recv(64)) != b"q":
-            b.sendto(data, f"{folder}/a")
-        os._exit(0)
-    samples = []
-    for _ in range(3000):
-        start = time.perf_counter()
-        a.sendto(b"x" * 26, f"{folder}/b")
-        a.recv(64)
-        samples.append(time.perf_counter() - start)
-    a.sendto(b"q", f"{folder}/b")
-    os.waitpid(pid, 0)
-    a.close(), b.close()
-    return statistics.median(samples) * 1e6
+class UnixEcho:
+    """A forked child on CPU ``cpu`` that sends every datagram back."""
+
+    def __init__(self, cpu: int):
+        self.folder = tempfile.mkdtemp()
+        self.ours, theirs = (socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) for _ in range(2))
+        self.ours.bind(f"{self.folder}/a"), theirs.bind(f"{self.folder}/b")
+        self.pid = os.fork()
+        if self.pid == 0:
+            os.sched_setaffinity(0, {cpu})
+            while (data := theirs.recv(64)) != b"q":
+                theirs.sendto(data, f"{self.folder}/a")
+            os._exit(0)
+        theirs.close()
+
+    def median_us(self, count: int = TRIPS) -> float:
+        samples, ours, to = [], self.ours, f"{self.folder}/b"
+        for _ in range(count):
+            start = time.perf_counter()
+            ours.sendto(b"x" * 26, to)
+            ours.recv(64)
+            samples.append(time.perf_counter() - start)
+        return statistics.median(samples) * 1e6
+
+    def close(self) -> None:
+        self.ours.sendto(b"q", f"{self.folder}/b")
+        os.waitpid(self.pid, 0)
+        self.ours.close()
+
+
+def pinned_round_trips() -> tuple[list, list, float]:
+    """(localcan medians, echo medians, localcan with busy_poll_us=200) [us], ROUNDS each."""
+    here, there = _two_cpus()
+    with _pinned(here):
+        ours, echo = LocalcanEcho(there), UnixEcho(there)
+        try:
+            pairs = [(ours.median_us(), echo.median_us()) for _ in range(ROUNDS)]
+        finally:
+            ours.close(), echo.close()
+        busy = LocalcanEcho(there, 200.0)
+        try:
+            busy_us = statistics.median(busy.median_us() for _ in range(ROUNDS))
+        finally:
+            busy.close()
+    return [p[0] for p in pairs], [p[1] for p in pairs], busy_us
 
 
 def virtual_rtt() -> float:
@@ -69,7 +128,7 @@ def virtual_rtt() -> float:
 
     thread = threading.Thread(target=serve)
     thread.start()
-    value = _round_trips(a, 1000)
+    value = _round_trips(a, TRIPS)
     a.send(can.Message(arbitration_id=END_ID, data=b"", is_extended_id=False))
     thread.join()
     a.shutdown(), b.shutdown()
@@ -78,11 +137,13 @@ def virtual_rtt() -> float:
 
 def rows() -> list[Row]:
     private_localcan()
-    ours, busy = localcan_rtt(0.0), localcan_rtt(200.0)
+    ours, floor, busy = pinned_round_trips()
+    ratio = statistics.median(o / f for o, f in zip(ours, floor))
     baseline = median_of(virtual_rtt, 5)
-    floor = median_of(unix_echo_rtt, 3)
-    return [Row("localcan round trip, 2 processes [us]", ours, baseline, "python-can virtual, 2 threads",
+    virtual = "python-can virtual, 2 threads"
+    return [Row("localcan round trip, 2 processes on 2 CPUs [us]", statistics.median(ours), baseline, virtual,
                 ">= 5x lower"),
-            Row("  same, busy_poll_us=200 [us]", busy, baseline, "python-can virtual, 2 threads", ">= 5x lower"),
-            Row("  bare Unix datagram echo, 2 processes [us]", floor, baseline, "python-can virtual, 2 threads",
-                "(the floor)")]
+            Row("  same, busy_poll_us=200 [us]", busy, baseline, virtual, ">= 5x lower"),
+            Row("  bare Unix datagram echo, the same 2 CPUs [us]", statistics.median(floor), baseline, virtual,
+                "(the floor)"),
+            Row("  localcan / bare echo, median of rounds", round(ratio, 3), None, "-", "<= 1.5")]
