@@ -38,8 +38,11 @@ def main(argv=None) -> int:
         interface = args.interface or config.can.interface
         channel = args.channel or config.can.channel
         faults = [parse_fault(spec) for spec in [*config.firmware_sim.faults, *args.fault]]
-        if args.lockstep and any(f.kind == "delay" for f in faults):
-            raise ConfigError("fault delay needs real time (lockstep has no clock to delay by)")
+        for kind in {f.kind for f in faults} & {"delay", "send-error"}:
+            if args.lockstep:
+                raise ConfigError(f"fault {kind} needs real time (lockstep has no clock to time it by)")
+        if any(f.kind == "send-error" for f in faults) and interface != "localcan":
+            raise ConfigError("fault send-error needs localcan (on socketcan, wrap the bus in the test)")
         bus = open_bus(interface, channel, config.can.bitrate)
     except OmrError as exc:
         if args.debug:

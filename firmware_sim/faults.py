@@ -12,6 +12,8 @@ s; default: to the end), ``node`` (a node id; default: every node). Kinds:
   babble      a flood of random ids and payloads: ``rate`` (frames/s, default 1000), ``seed``
   spoof       a second source of the node's encoder frames (``node`` required), reporting
               a position ``offset`` rev away (default 0.3) at the same rate
+  send-error  the other bus members' sends fail (localcan, real time), with probability ``rate``
+              (default 1), as a full TX queue ("No buffer space available") or a bus nobody acks
 
 Pure: the injector decides, :mod:`firmware_sim.process` sends.
 """
@@ -25,7 +27,7 @@ from dataclasses import dataclass, field
 
 from omr_rt.errors import ConfigError
 
-KINDS = ("drop", "delay", "corrupt", "stall", "reboot", "axis-error", "babble", "spoof")
+KINDS = ("drop", "delay", "corrupt", "stall", "reboot", "axis-error", "babble", "spoof", "send-error")
 _KEYS = {
     "drop": {"rate", "seed"},
     "delay": {"ms", "jitter", "seed"},
@@ -35,6 +37,7 @@ _KEYS = {
     "axis-error": {"code"},
     "babble": {"rate", "seed"},
     "spoof": {"offset"},
+    "send-error": {"rate", "seed"},
 }
 COMMON = {"at", "for", "node"}
 CORRUPT_MODES = ("nan", "inf", "length", "flip")
@@ -108,7 +111,7 @@ def parse_fault(spec: str) -> Fault:
         value = fault.duration if key == "for" else fault.at if key == "at" else fault.params.get(key)
         if value is not None and value < 0:
             raise ConfigError(f"fault {spec!r}: {key} must be >= 0")
-    if kind in ("drop", "corrupt") and fault.params.get("rate", 1.0) > 1.0:
+    if kind in ("drop", "corrupt", "send-error") and fault.params.get("rate", 1.0) > 1.0:
         raise ConfigError(f"fault {spec!r}: rate is a fraction in [0, 1]")
     if kind == "corrupt":
         fault.params.setdefault("mode", "nan")
@@ -160,6 +163,17 @@ class FaultInjector:
         flipped = bytearray(data)
         flipped[f.rng.randrange(len(flipped))] ^= 0xFF
         return bytes(flipped)
+
+    def send_errors(self, now: float, lease_s: float) -> tuple[float, float]:
+        """(rate, for how long [s]) of the send errors to inject at ``now``: the active send-error
+        fault's rate, for at most ``lease_s`` (renewed every tick, so that they end with the fault
+        or with the simulator); (0, 0) when none is active."""
+        for f in self.faults:
+            if f.kind == "send-error" and f.active(now):
+                self.counts["send-error"] += 1
+                remaining = lease_s if f.duration is None else min(lease_s, f.at + f.duration - now)
+                return f.params.get("rate", 1.0), max(0.0, remaining)
+        return 0.0, 0.0
 
     def due_events(self, now: float):
         """One-shot actions that start now: [('axis-error', node, code) | ('reboot', node)]."""

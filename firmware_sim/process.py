@@ -35,6 +35,7 @@ from .faults import FaultInjector
 from .plant import Plant
 
 FIRMWARE_TICK_S = 0.001
+SEND_ERROR_LEASE_S = 0.05  # injected send errors last this long unless renewed: they end with the simulator
 
 
 class Simulator:
@@ -54,6 +55,7 @@ class Simulator:
         self.stopping = False
         self.outbox: list = []  # frame records (id, flags, dlc, data) to send at the end of the step
         self._send_records = getattr(bus, "send_records", None)
+        self._injecting = False  # send errors injected into the bus now
 
     # -- frames ------------------------------------------------------------------
 
@@ -120,6 +122,10 @@ class Simulator:
         while self.delayed and self.delayed[0][0] <= now:
             _, _, frame_id, data = heapq.heappop(self.delayed)
             self.send_raw(frame_id, data)
+        rate, lasting = injector.send_errors(now, SEND_ERROR_LEASE_S)
+        if rate or self._injecting:  # the other members' sends fail (localcan), or they stop failing
+            self.bus.inject_send_errors(rate, lasting)
+            self._injecting = bool(rate and lasting)
 
     def receive(self, msg: can.Message, now: float) -> None:
         for node, answer in self.boards.handle(msg.arbitration_id | (0x800 if msg.is_extended_id else 0),

@@ -31,6 +31,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import os
+import random
 import re
 import secrets
 import socket
@@ -168,6 +169,10 @@ class LocalCanBus(BusABC):
         except ValueError as exc:
             raise can.CanOperationError(f"localcan: {exc}") from exc
         ring, token = self._ring, self._token
+        rate, until, spared = ring.send_fault()
+        if rate and spared != token and time.time() < until and (rate >= 1.0 or random.random() < rate):
+            raise can.CanOperationError("[Errno 105] No buffer space available (localcan: a member injects send "
+                                        "errors)")
         with self._send_lock:
             if self._is_shutdown:
                 raise can.CanOperationError("localcan: the bus is shut down")
@@ -182,6 +187,12 @@ class LocalCanBus(BusABC):
                 self._refresh_peers()
             self._wake_peers()
         return now
+
+    def inject_send_errors(self, rate: float, for_s: float) -> None:
+        """Make the other members' sends fail with probability ``rate`` for the next ``for_s``
+        seconds (0: stop), as a full TX queue or a bus that nobody acknowledges would; firmware-sim's
+        ``send-error`` fault. Ours go through."""
+        self._ring.set_send_fault(rate if for_s > 0 else 0.0, time.time() + for_s, self._token)
 
     def _wake_peers(self) -> None:
         """A wake-up to every member that waits; called after the frames are published

@@ -9,7 +9,8 @@ The file (``.ring`` in the bus folder; all integers little-endian)::
 
     0      header, 64 bytes: magic (8 bytes), slots (u32), slot size (u32),
            head = the sequence number of the next frame (u64),
-           membership generation (u64)
+           membership generation (u64), then the send fault: until (f64, seconds
+           since the epoch), rate (f32), the token of the member it spares (u32)
     64     MEMBERS "waiting" bytes, one per member slot (their meaning is the bus's)
     1088   SLOTS slots of SLOT_SIZE bytes; frame number n lives in slot n mod SLOTS
 
@@ -53,7 +54,8 @@ HEADER_SIZE = 64
 MEMBERS = 1024  # member slots: one "waiting" byte each, after the header
 MEMBERS_AT = HEADER_SIZE
 SLOTS_AT = HEADER_SIZE + MEMBERS
-HEAD_AT, GENERATION_AT = 16, 24
+HEAD_AT, GENERATION_AT, SEND_FAULT_AT = 16, 24, 32
+SEND_FAULT = struct.Struct("<dfI")  # until [s since the epoch], rate [0..1], the member it spares
 MAX_BATCH = 256  # frames in one publish: a batch must never lap the ring
 FRAME = struct.Struct("<QdIIBBBx")  # a slot's fields before its data
 BODY = struct.Struct("<QdIIBBBx64s")  # what the CRC covers
@@ -162,6 +164,18 @@ class Ring:
     def bump_generation(self) -> None:
         """Call with the lock held."""
         _U64.pack_into(self._shared, GENERATION_AT, self.generation + 1)
+
+    def set_send_fault(self, rate: float, until: float, spared: int) -> None:
+        """Make every member's sends but ``spared``'s fail with probability ``rate`` until
+        ``until`` [s since the epoch] (rate 0: none), as a full TX queue or a bus that nobody
+        acknowledges would. A fault injection for tests."""
+        with self.locked():
+            SEND_FAULT.pack_into(self._shared, SEND_FAULT_AT, until, rate, spared)
+
+    def send_fault(self) -> tuple[float, float, int]:
+        """(rate, until, spared) of the send fault; rate 0 when there is none. No system call."""
+        until, rate, spared = SEND_FAULT.unpack_from(self._shared, SEND_FAULT_AT)
+        return rate, until, spared
 
     # -- slots -------------------------------------------------------------------
 
