@@ -7,7 +7,10 @@ import os
 import subprocess
 import sys
 import tempfile
+import tomllib
 from pathlib import Path
+
+import tomli_w
 
 from .common import ROOT, Row, module, private_localcan
 
@@ -28,29 +31,39 @@ watchdog_timeout_s = 0.5
 """
 
 
-def daemon_run(seconds: float, logging: bool, channel: str, burners: int = 0) -> dict:
+def daemon_run(seconds: float, logging: bool, channel: str, burners: int = 0, extra: str = "",
+               base: str = "omr.toml", timing: str = ROBOT_TIMING, client=None) -> dict:
     """The daemon's ``run --json`` summary after ``seconds`` against firmware-sim, both as processes,
-    with the robot's real-time settings where the system allows them (the summary's "warnings" say
-    what it did not); the simulator on CPU 0, ``burners`` busy processes beside them."""
+    with ``timing``'s real-time settings where the system allows them (the summary's "warnings"
+    say what it did not) and ``extra`` TOML after them; the simulator on CPU 0, ``burners`` busy
+    processes beside them; ``client(socket_path)`` runs while the daemon does, if given."""
     folder = tempfile.mkdtemp(prefix="omr-bench-daemon-")
     cfg = Path(folder) / "bench.toml"
-    cfg.write_text((ROOT / "config" / "omr.toml").read_text() + ROBOT_TIMING
-                   + f'\n[logging]\nenabled = {"true" if logging else "false"}\nfolder = "{folder}"\n')
+    text = tomllib.loads((ROOT / "config" / base).read_text())
+    for table in (tomllib.loads(timing), tomllib.loads(extra),
+                  {"logging": {"enabled": logging, "folder": folder},
+                   "commands": {"socket": f"{folder}/cmd.sock"}}):
+        for section, keys in table.items():
+            text.setdefault(section, {}).update(keys)
+    cfg.write_text(tomli_w.dumps(text))
     pin = (lambda: os.sched_setaffinity(0, {0})) if (os.cpu_count() or 1) > 1 else None
     busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(burners)]
     sim = module("firmware_sim", "--config", cfg, "--interface", "localcan", "--channel", channel, "--json",
                  stdout=subprocess.PIPE, preexec_fn=pin)
-    daemon = subprocess.run([sys.executable, "-m", "omr_rt.cli.main", "run", "--config", str(cfg), "--interface",
-                             "localcan", "--channel", channel, "--duration", str(seconds), "--json"],
-                            cwd=ROOT, capture_output=True, text=True)
+    daemon = subprocess.Popen([sys.executable, "-m", "omr_rt.cli.main", "run", "--config", str(cfg), "--interface",
+                               "localcan", "--channel", channel, "--duration", str(seconds), "--json"],
+                              cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    if client is not None:
+        client(Path(folder) / "cmd.sock", daemon)
+    out, err = daemon.communicate()
     sim.terminate()
     sim.communicate(timeout=30)
     for proc in busy:
         proc.kill()
         proc.wait()
     if daemon.returncode != 0:
-        raise SystemExit(f"bench: daemon failed: {daemon.stderr.strip() or daemon.stdout[-400:]}")
-    return json.loads(daemon.stdout)
+        raise SystemExit(f"bench: daemon failed: {err.strip() or out[-400:]}")
+    return json.loads(out)
 
 
 def all_ticks(run: dict) -> int:

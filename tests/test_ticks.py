@@ -1,0 +1,42 @@
+"""Phase-locked ticks over localcan in real time: the torques go out soon after the data they use.
+
+firmware-sim's own 1 ms clock is started 0.1 ms after the host's whole milliseconds, where a fixed
+tick (aligned to those milliseconds) finds every estimate almost a period old. The figures
+themselves are in `make bench` (section ticks); this holds them to loose bounds on a shared machine.
+"""
+
+import pytest
+
+from daemonrig import finish, start_daemon, write_config
+from simhost import ProcessSim
+
+
+def run(tmp_path, channel, tick):
+    cfg = write_config(tmp_path, f"[daemon]\ntick = \"{tick}\"\n[firmware_sim]\nphase_s = 0.0001\n",
+                       name=f"{tick}.toml")
+    sim = ProcessSim(channel, cfg)
+    try:
+        code, summary, err = finish(start_daemon(channel, cfg, "--duration", 5, log=tmp_path / f"{tick}.mcap"))
+    finally:
+        sim.stop()
+    assert code == 0, err
+    return summary
+
+
+def test_phase_locked_ticks_use_fresh_data_where_fixed_ones_use_old(tmp_path, channel):
+    locked = run(tmp_path, channel, "phase_locked")["data_age_us"]
+    fixed = run(tmp_path, channel + "f", "fixed")["data_age_us"]
+    # locked: [daemon] phase_guard_s (60 us) after the last estimate; fixed: about 0.9 ms after it
+    assert locked["p50"] < 250 and locked["p99"] < 700, locked
+    assert fixed["p50"] > 600, fixed
+
+
+def test_replay_computes_the_data_age_the_daemon_measured(tmp_path, channel, cli):
+    import json
+
+    summary = run(tmp_path, channel, "phase_locked")
+    result = cli("replay", tmp_path / "phase_locked.mcap", "--json")
+    assert result.returncode == 0, result.stderr
+    replayed = json.loads(result.stdout)["data_age_us"]
+    assert replayed["p50"] == pytest.approx(summary["data_age_us"]["p50"], abs=1.0)
+    assert replayed["p99"] == pytest.approx(summary["data_age_us"]["p99"], abs=2.0)
