@@ -28,7 +28,7 @@ from omr_rt.canbus.frames import to_message
 from omr_rt.config import Config
 from omr_rt.control.model import RobotModel
 from omr_rt.realtime.clocks import LockstepClock, RealtimeClock
-from omr_rt.realtime.setup import set_timer_slack
+from omr_rt.realtime import setup as rt
 
 from .board import Axis, Boards
 from .faults import FaultInjector
@@ -56,6 +56,7 @@ class Simulator:
         self.outbox: list = []  # frame records (id, flags, dlc, data) to send at the end of the step
         self._send_records = getattr(bus, "send_records", None)
         self._injecting = False  # send errors injected into the bus now
+        self.warnings: list[str] = []  # what the real-time set-up could not do
 
     # -- frames ------------------------------------------------------------------
 
@@ -168,20 +169,20 @@ class Simulator:
         """Until ``stopping`` is set, or ``duration_s`` of simulated time."""
         boards = self.boards
         stop = lambda: self.stopping  # noqa: E731
+        sim = self.config.firmware_sim
         if lockstep:
-            step = self.config.firmware_sim.lockstep_step_s
+            step = sim.lockstep_step_s
             clock = LockstepClock(step, ready=lambda: len(boards.torque_seen) == len(self.node_ids),
                                   pump=self._pump, stop=stop)
             encoder_every = 1
         else:
             step = FIRMWARE_TICK_S
-            sim = self.config.firmware_sim
             # the boards' own clock: it ticks its 1 ms by their crystal, drifting against the host's
             clock = RealtimeClock(step * (1.0 + sim.clock_drift_ppm * 1e-6), stop=stop, align=sim.phase_s is not None,
                                   phase_s=sim.phase_s or 0.0)
             encoder_every = self._every(self.config.boards.encoder_period_s, step)
         heartbeat_every = self._every(self.config.boards.heartbeat_period_s, step)
-        set_timer_slack(1000)
+        self.warnings = [] if lockstep else rt.set_up(1000, sim.cpu_affinity, False, sim.sched_fifo_priority)
         self.send_heartbeats(self.node_ids)
         clock.start()
         tick = simulated = 0  # the tick waited for; the ticks the plant has been advanced by
@@ -226,5 +227,6 @@ class Simulator:
             "axis_states": {str(n): a.state for n, a in self.boards.axes.items()},
             "axis_errors": {str(n): a.errors for n, a in self.boards.axes.items()},
             "faults": [f.describe() for f in self.injector.faults],
+            "warnings": self.warnings,
             "fault_actions": {k: v for k, v in self.injector.counts.items() if v},
         }

@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -70,6 +71,36 @@ def plot_runs(records, path: str | Path, title: str = "") -> Path:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(path, dpi=90)
+    except OSError as exc:
+        raise OmrError(f"cannot write plot {path}: {exc.strerror}") from exc
+    finally:
+        plt.close(fig)
+    return path
+
+
+def plot_timing(timing: dict, path: str | Path, title: str = "") -> Path:
+    """The loop's timing from a log's /omr/timing: wake-up lateness, compute and data age [us] per
+    tick, and their histograms. ``timing``: arrays ``tick``, ``wake_latency_us``, ``compute_us``,
+    ``data_age_us`` (any may be missing in an older log)."""
+    path = Path(path)
+    names = [(k, label) for k, label in (("wake_latency_us", "wake-up lateness [us]"), ("compute_us", "compute [us]"),
+                                         ("data_age_us", "data age [us]")) if k in timing and len(timing[k])]
+    fig, axes = plt.subplots(len(names), 2, figsize=(14, 3 * len(names)), squeeze=False, constrained_layout=True,
+                             gridspec_kw={"width_ratios": [3, 1]})
+    for row, (key, label) in enumerate(names):
+        values = timing[key]
+        axes[row][0].plot(timing["tick"] / 1000.0, values, ",", alpha=0.5)
+        axes[row][0].set_ylabel(label)
+        axes[row][0].set_yscale("symlog", linthresh=100.0)
+        axes[row][0].grid(True, alpha=0.3)
+        axes[row][1].hist(values, bins=100, range=(0, max(1.0, float(np.percentile(values, 99.9)))))
+        axes[row][1].set_xlabel(f"{label}; p50 {np.percentile(values, 50):.0f}, p99 {np.percentile(values, 99):.0f}")
+    axes[-1][0].set_xlabel("tick / 1000")
+    if title:
+        fig.suptitle(title)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=80)
     except OSError as exc:
         raise OmrError(f"cannot write plot {path}: {exc.strerror}") from exc
     finally:

@@ -84,20 +84,24 @@ def run(args) -> int:
         raise OmrError(f"the simulator failed: {sim_err.strip().splitlines()[-1] if sim_err.strip() else sim.returncode}")
     simulator = json.loads(sim_out.strip().splitlines()[-1])
     if summary.get("ticks"):
-        from ..analysis.plotting import plot_runs
+        from ..analysis.plotting import plot_runs, plot_timing
+        from ..logs.reader import read_timing
 
         record, _ = read_record(log_path)
         record.label = f"{record.controller.upper()} over CAN"
         plot_runs([record], plot_path, f"demo: {record.trajectory}, {record.controller.upper()}, "
                                        f"{interface}:{channel}")
         summary["plot"] = str(plot_path)
+        timing_path = plot_path.with_name(plot_path.stem + "-timing.png")
+        plot_timing(read_timing(log_path), timing_path, f"demo: the loop's timing, {interface}:{channel}")
+        summary["timing_plot"] = str(timing_path)
     summary["simulator"] = simulator
     if args.json:
         print_json(summary)
     else:
         print(format_run(summary))
         if "plot" in summary:
-            print(f"plot {summary['plot']}")
+            print(f"plot {summary['plot']}, timing {summary['timing_plot']}")
         print(f"simulator: frames in {simulator['frames_in']}, out {simulator['frames_out']}, "
               f"invalid {simulator['invalid']}, watchdog trips {simulator['watchdog_trips']}")
     return summary["exit_code"]

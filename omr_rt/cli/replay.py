@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 from ..analysis.replay import report
 from ..analysis.rerun import rerun
@@ -68,8 +69,8 @@ def run(args) -> int:
         return 0
     summary = report(args.file, args.bitrate)
     if args.plot:
-        from ..analysis.plotting import plot_runs
-        from ..logs.reader import read_record
+        from ..analysis.plotting import plot_runs, plot_timing
+        from ..logs.reader import read_record, read_timing
 
         records = [read_record(args.file)[0]]
         if args.compare:
@@ -78,6 +79,11 @@ def run(args) -> int:
             rec.label = f"{rec.controller.upper()} ({name})"
         plot_runs(records, args.plot, " vs ".join(r.label for r in records))
         summary["plot"] = args.plot
+        timing = read_timing(args.file)
+        if timing:
+            out = Path(args.plot)
+            summary["timing_plot"] = str(plot_timing(timing, out.with_name(out.stem + "-timing.png"),
+                                                     f"timing of {args.file}"))
     if args.json:
         print_json(summary)
     else:

@@ -32,12 +32,25 @@ def format_run(summary: dict) -> str:
         f"skipped {summary['skipped_ticks']} ({summary['mode']})",
         f"wake-up lateness [us] p50 {lat['p50']:.0f}  p99 {lat['p99']:.0f}  max {lat['max']:.0f}",
         f"compute [us]         p50 {comp['p50']:.0f}  p99 {comp['p99']:.0f}  max {comp['max']:.0f}",
-        f"frames rx {frames['rx']}, tx {frames['tx']}, invalid {frames['invalid']}, dropped {frames['dropped']}",
+        _age_line(summary.get("data_age_us")),
+        f"frames rx {frames['rx']}, tx {frames['tx']}, invalid {frames['invalid']}, dropped {frames['dropped']}, "
+        f"send errors {frames.get('send_errors', 0)}",
         f"log {summary['log']}",
         f"exit: {summary['exit_reason']}",
     ]
+    stop = summary.get("stop")
+    if stop:
+        lines.append(f"stop: {stop['kind']}" + (f", {stop['duration_s']:.2f} s to rest" if stop["kind"] == "controlled"
+                                               else "") + (f"; not confirmed on nodes {stop['unsent']}"
+                                                           if stop.get("unsent") else ""))
     lines += [f"warning: {w}" for w in summary["warnings"]]
     return "\n".join(lines)
+
+
+def _age_line(age) -> str:
+    if not age:
+        return "data age: not measured"
+    return f"data age [us]        p50 {age['p50']:.0f}  p99 {age['p99']:.0f}  max {age['max']:.0f}"
 
 
 def run(args) -> int:

@@ -239,6 +239,10 @@ class FirmwareSimConfig:
     # fixed ticks start, so that a test sets the phase between the two; unset: wherever it starts
     clock_drift_ppm: float = 0.0
     phase_s: float | None = None
+    # the boards are hardware of their own: real time for their loop too, where the system allows it,
+    # off the daemon's loop CPU ([-2]: the one before the last), below the loop's priority
+    sched_fifo_priority: int = 40
+    cpu_affinity: list[int] = field(default_factory=lambda: [-2])
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import struct
 from pathlib import Path
 
+import numpy as np
 import orjson
 import zstandard
 from mcap.records import Channel, Chunk, Footer, Message, Metadata
@@ -20,7 +21,7 @@ from mcap.stream_reader import StreamReader
 
 from ..errors import LogError
 from ..metrics.record import STATE_FIELDS, RecordBuilder, RunRecord
-from .layout import CONFIG_METADATA, STATE_TOPIC, RunInfo, parse_run_metadata
+from .layout import CONFIG_METADATA, STATE_TOPIC, TIMING_TOPIC, RunInfo, parse_run_metadata
 MAGIC = b"\x89MCAP0\r\n"
 OP_CHANNEL, OP_MESSAGE = 0x04, 0x05
 _RECORD_HEAD = struct.Struct("<BQ")  # opcode, length
@@ -135,3 +136,12 @@ def read_record(path: str | Path) -> tuple[RunRecord, McapLog]:
         raise LogError(f"{path}: no {STATE_TOPIC} messages ({log.status()})")
     info = log.run_info
     return rec.build(info.controller, info.trajectory, info.dt_s, info.lower_bounds, info.upper_bounds), log
+
+
+def read_timing(path: str | Path) -> dict:
+    """The /omr/timing channel of a log as arrays (for plots): tick and each figure [us]."""
+    rows: dict[str, list] = {}
+    for _, _, msg in McapLog(path).messages(topics=[TIMING_TOPIC]):
+        for key, value in msg.items():
+            rows.setdefault(key, []).append(value)
+    return {key: np.asarray(values, dtype=float) for key, values in rows.items()}

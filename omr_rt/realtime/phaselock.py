@@ -66,6 +66,8 @@ class PhaseLockedClock(RealtimeClock):
         if steady != self.locked and (steady or self.spread > 1.5 * self.max_jitter_s):
             self.locked = steady
             self.on_lock(steady)
+        elif self.samples == 200 and not self.locked:  # never locked: say it once
+            self.on_lock(False)
         if self.locked or self.samples <= 20:
             step = -self.gain * error
             self.phase_s += max(-self.max_step_s, min(self.max_step_s, step))
