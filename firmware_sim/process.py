@@ -178,8 +178,8 @@ class Simulator:
         else:
             step = FIRMWARE_TICK_S
             # the boards' own clock: it ticks its 1 ms by their crystal, drifting against the host's
-            clock = RealtimeClock(step * (1.0 + sim.clock_drift_ppm * 1e-6), stop=stop, align=sim.phase_s is not None,
-                                  phase_s=sim.phase_s or 0.0)
+            clock = RealtimeClock(step * (1.0 + sim.clock_drift_ppm * 1e-6), spin_s=sim.spin_s, stop=stop,
+                                  align=sim.phase_s is not None, phase_s=sim.phase_s or 0.0)
             encoder_every = self._every(self.config.boards.encoder_period_s, step)
         heartbeat_every = self._every(self.config.boards.heartbeat_period_s, step)
         self.warnings = [] if lockstep else rt.set_up(1000, sim.cpu_affinity, False, sim.sched_fifo_priority)

@@ -115,6 +115,8 @@ def check_firmware_sim(config: Config) -> None:
     f = config.firmware_sim
     _non_negative("[firmware_sim]", f, ("watchdog_timeout_s", "velocity_noise_rev_s", "encoder_cpr"))
     _positive("[firmware_sim]", f, ("torque_limit_nm", "plant_step_s", "lockstep_step_s"))
+    if not 0 <= f.spin_s < 0.001:
+        raise ConfigError(f"[firmware_sim] spin_s must be >= 0 and below its 1 ms tick, got {f.spin_s}")
     if not 0 <= f.sched_fifo_priority <= 99:
         raise ConfigError(f"[firmware_sim] sched_fifo_priority must be 0 (off) or 1..99, got {f.sched_fifo_priority}")
     if abs(f.clock_drift_ppm) > 10_000:

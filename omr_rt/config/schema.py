@@ -243,6 +243,7 @@ class FirmwareSimConfig:
     # off the daemon's loop CPU ([-2]: the one before the last), below the loop's priority
     sched_fifo_priority: int = 40
     cpu_affinity: list[int] = field(default_factory=lambda: [-2])
+    spin_s: float = 0.0002  # sleep to this long before each 1 ms tick, then spin: a board's timer is exact
 
 
 @dataclass(frozen=True)

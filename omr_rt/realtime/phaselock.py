@@ -5,8 +5,9 @@ fixed-period loop uses data anywhere from 0 to one period old. A
 :class:`PhaseLockedClock` measures, after each tick, how old the last node's
 newest estimate was at the deadline (``arrival()``: its time on the monotonic
 clock, or None while some node has sent nothing newer), and moves the phase
-of its deadlines so that this age settles at ``guard_s`` (room for the spread
-between nodes and their jitter). Like a PLL's loop filter: the error, wrapped
+of its deadlines so that this age settles at the guard: ``guard_s``, or three
+times the arrivals' measured spread where that is more (room for the spread
+between nodes and their jitter, so that few estimates come after their tick). Like a PLL's loop filter: the error, wrapped
 into half a period, moves the phase by ``gain`` of itself per tick, at most
 ``max_step`` of a period, so every period stays within [1 - max_step,
 1 + max_step] of the configured one (no drift, no bursts, never two ticks in
@@ -53,10 +54,15 @@ class PhaseLockedClock(RealtimeClock):
             self._track(self.origin + self.phase_s + tick * self.period_s - arrival)
         return super().advance(tick, done)
 
+    @property
+    def guard(self) -> float:
+        """How long before the deadline the last node's estimate is due [s]."""
+        return min(max(self.guard_s, 3.0 * self.spread), 0.5 * self.period_s) if self.locked else self.guard_s
+
     def _track(self, age: float) -> None:
         """One measurement: the last node's data was ``age`` [s] old at the deadline."""
         period = self.period_s
-        error = (age - self.guard_s + 0.5 * period) % period - 0.5 * period  # wrapped into [-T/2, T/2)
+        error = (age - self.guard + 0.5 * period) % period - 0.5 * period  # wrapped into [-T/2, T/2)
         self.samples += 1
         w = max(self._weight, 1.0 / self.samples)
         deviation = error - self.mean
