@@ -44,8 +44,9 @@ class PhaseLockedClock(RealtimeClock):
         self.on_lock = on_lock or (lambda locked: None)
         self.locked = False
         self.samples = 0
-        self.mean = 0.0  # of the error [s], over about a second
-        self.spread = period_s  # its standard deviation [s]
+        self.spread = period_s  # the arrivals' jitter (standard deviation) [s]
+        self._last_error: float | None = None
+        self._change_square = 0.0  # mean square of the error's change from one tick to the next [s^2]
         self._weight = min(1.0, period_s)  # per tick: a time constant of one second
 
     def advance(self, tick: int, done: float) -> tuple[int, int]:
@@ -65,9 +66,13 @@ class PhaseLockedClock(RealtimeClock):
         error = (age - self.guard + 0.5 * period) % period - 0.5 * period  # wrapped into [-T/2, T/2)
         self.samples += 1
         w = max(self._weight, 1.0 / self.samples)
-        deviation = error - self.mean
-        self.mean += w * deviation
-        self.spread = math.sqrt(max(0.0, (1.0 - w) * (self.spread ** 2 + w * deviation * deviation)))
+        # the jitter, from the change between ticks (a smooth approach to the lock, or a drift, hardly
+        # changes the error from one tick to the next; white jitter of sigma changes it by sigma sqrt 2)
+        if self._last_error is not None:
+            change = error - self._last_error
+            self._change_square += w * (change * change - self._change_square)
+            self.spread = math.sqrt(0.5 * self._change_square)
+        self._last_error = error
         steady = self.samples > 20 and self.spread < self.max_jitter_s
         if steady != self.locked and (steady or self.spread > 1.5 * self.max_jitter_s):
             self.locked = steady
