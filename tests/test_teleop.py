@@ -89,3 +89,33 @@ def test_closing_the_pane_stops_the_robot(tmp_path, channel):
         assert stopped - closed < 1.5
         code, summary, err, _ = run.stop()
     assert code == 0, err
+
+
+def test_a_joystick_drives_it(tmp_path, channel):
+    """A Linux joystick device is a stream of js_event records (linux/joystick.h); a FIFO carries
+    the same bytes, written here as a stick pushed forward and let go."""
+    import os
+    import struct
+
+    device = tmp_path / "js0"
+    os.mkfifo(device)
+    with CommandedRun(tmp_path, channel) as run:
+        terminal = Terminal(f"cd {ROOT} && {teleop_command(run.socket)} --joystick {device}")
+        try:
+            terminal.wait_for("state HOLD")
+            with open(device, "wb", buffering=0) as stick:
+                axis = lambda number, value: stick.write(struct.pack("<IhBB", 0, value, 0x02, number))  # noqa: E731
+                axis(1, -32767)  # pushed forward: +x
+                time.sleep(1.5)
+                moving = run.client.status()
+                axis(1, 0)  # let go
+                released = time.monotonic()
+                status = run.wait_for(lambda s: s["source"] == "hold" and max(abs(v) for v in s["velocity"]) < 0.02,
+                                      3.0)
+                stopped = time.monotonic()
+        finally:
+            terminal.close()
+        assert moving["velocity"][0] > 0.08 and abs(moving["velocity"][1]) < 0.02
+        assert status["pose"][0] > 0.05 and stopped - released < 1.5
+        code, summary, err, _ = run.stop()
+    assert code == 0, err
