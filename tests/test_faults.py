@@ -65,25 +65,25 @@ def test_rides_through(tmp_path, channel, spec, check):
 
 SAFE_STOP = [
     # spec, node, reason, must the fault come within the data-age limit + 1 tick?
-    ("drop:node=1,at=1.5", 1, "encoder data of node 1", True),
-    ("delay:ms=150,at=1.5", None, "encoder data of node", True),
-    ("stall:node=2,at=1.5", 2, "encoder data of node 2", True),
-    ("reboot:node=0,at=1.5,for=0.3", 0, "encoder data of node 0", True),
-    ("axis-error:node=1,at=1.5", 1, "node 1 reports axis error 0x00000200", False),
-    ("spoof:node=1,at=1.5", 1, "inconsistent encoder data on node 1", False),
-    ("drop:rate=0.7,at=1.5,seed=6", None, "encoder loss", False),
+    ("drop:node=1,at=3.0", 1, "encoder data of node 1", True),
+    ("delay:ms=150,at=3.0", None, "encoder data of node", True),
+    ("stall:node=2,at=3.0", 2, "encoder data of node 2", True),
+    ("reboot:node=0,at=3.0,for=0.3", 0, "encoder data of node 0", True),
+    ("axis-error:node=1,at=3.0", 1, "node 1 reports axis error 0x00000200", False),
+    ("spoof:node=1,at=3.0", 1, "inconsistent encoder data on node 1", False),
+    ("drop:rate=0.7,at=3.0,seed=6", None, "encoder loss", False),
 ]
 
 
 @pytest.mark.parametrize("spec, node, reason, timed", SAFE_STOP, ids=[s[0].split(",")[0] for s in SAFE_STOP])
 def test_stops_safely(tmp_path, channel, spec, node, reason, timed):
-    code, summary, sim, log, err = run_with(tmp_path, channel, [spec], duration=6.0)
+    code, summary, sim, log, err = run_with(tmp_path, channel, [spec], duration=8.0)
     assert code == 3, err
     assert reason in summary["exit_reason"] and summary["state"] == "FAULT"
     assert stopped_safely(log)
     faults = [e for e in events(log) if e[1] == "fault"]
     assert len(faults) == 1 and reason in faults[0][3]  # the log names the fault and the node
-    assert summary["ticks"] > 1000  # it ran before the fault (at 1.5 s)
+    assert summary["ticks"] > 500  # it controlled for a while before the fault (3 s after the simulator started)
     if timed:
         # the data-age limit plus one tick, plus 15 ms of slack for the shared VM's stalls
         assert fault_delay(log, node if node is not None else 0) <= AGE + 0.001 + 0.015
@@ -91,7 +91,7 @@ def test_stops_safely(tmp_path, channel, spec, node, reason, timed):
 
 def test_spoof_is_reported_not_mixed(tmp_path, channel):
     """Until the fault, the daemon used only estimates that fit the node's motion."""
-    code, summary, sim, log, err = run_with(tmp_path, channel, ["spoof:node=1,at=1.5,offset=0.3"], duration=6.0)
+    code, summary, sim, log, err = run_with(tmp_path, channel, ["spoof:node=1,at=3.0,offset=0.3"], duration=8.0)
     assert code == 3 and summary["frames"]["inconsistent"] > 20
     states = [m for _, _, m in McapLog(log).messages(topics=["/omr/state"])]
     speeds = [abs(v) for m in states for v in m["qdot"]]

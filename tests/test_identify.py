@@ -9,6 +9,7 @@ one line and exit 2.
 
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -51,7 +52,18 @@ def record(folder, name, extra, *args, lockstep=True, duration=30):
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    return tmp_path_factory.mktemp("identify")
+    """The module's recordings share a folder, and a localcan folder of their own (the per-test one
+    comes too late for a module fixture)."""
+    folder = tmp_path_factory.mktemp("identify")
+    bus = tmp_path_factory.mktemp("identify-bus")
+    bus.chmod(0o700)
+    previous = os.environ.get("OMR_LOCALCAN_DIR")
+    os.environ["OMR_LOCALCAN_DIR"] = str(bus)
+    yield folder
+    if previous is None:
+        os.environ.pop("OMR_LOCALCAN_DIR", None)
+    else:
+        os.environ["OMR_LOCALCAN_DIR"] = previous
 
 
 @pytest.fixture(scope="module")

@@ -69,6 +69,7 @@ def test_no_control_step_gives_the_timing_keys_only():
     assert out == {"controller": "bv", "trajectory": "daisy", "ticks": 1, "deadline_misses": 1, "skipped_ticks": 2,
                    "wake_latency_us": {"p50": 600.0, "p99": 600.0, "max": 600.0},
                    "compute_us": {"p50": 30.0, "p99": 30.0, "max": 30.0},
+                   "data_age_us": {"p50": 0.0, "p99": 0.0, "max": 0.0},
                    "frames": {"rx": 12, "tx": 0, "invalid": 0, "dropped": 0, "torque_commands": 0, "foreign": 0,
                               "inconsistent": 0, "send_errors": 0},
                    "exit_code": 3}
