@@ -28,6 +28,15 @@ def mcap_library_messages(path) -> int:
     return count
 
 
+def wait_until_running(daemon, log, timeout=30.0):
+    """Until the loop's first chunk is on disk (the daemon imports, locks its memory and arms first)."""
+    deadline = time.monotonic() + timeout
+    while mcap_library_messages(log) == 0:
+        assert daemon.poll() is None, daemon.communicate()
+        assert time.monotonic() < deadline, "the daemon wrote no chunk"
+        time.sleep(0.05)
+
+
 def kill_trials(tmp_path, channel, cli, trials, seed):
     rng = random.Random(seed)
     cfg = write_config(tmp_path)
@@ -36,7 +45,8 @@ def kill_trials(tmp_path, channel, cli, trials, seed):
         for k in range(trials):
             log = tmp_path / f"kill-{k}.mcap"
             daemon = start_daemon(channel, cfg, "--duration", 30, log=log, start_new_session=True)
-            time.sleep(rng.uniform(1.5, 4.0))
+            wait_until_running(daemon, log)
+            time.sleep(rng.uniform(0.0, 2.5))  # a random moment of the run
             assert daemon.poll() is None, daemon.communicate()
             killed_at = time.time()
             os.killpg(daemon.pid, signal.SIGKILL)  # the daemon and its logger

@@ -44,6 +44,7 @@ class LogWriter:
             self._channels[topic] = self._writer.register_channel(
                 topic=topic, message_encoding="json", schema_id=schema_id
             )
+        self._stream.flush()  # a file killed before its first chunk still opens as MCAP
         self._sequence = dict.fromkeys(self._channels, 0)
         self._chunk_interval_ns = int(chunk_interval_s * 1e9)
         self._last_flush_ns: int | None = None
@@ -67,6 +68,7 @@ class LogWriter:
             self._last_flush_ns = log_time_ns
         elif log_time_ns - self._last_flush_ns >= self._chunk_interval_ns:
             self._writer.flush()
+            self._stream.flush()  # the whole chunk on disk, not its tail in Python's buffer
             self._last_flush_ns = log_time_ns
 
     def add_config(self, source: str, text: str) -> None:
