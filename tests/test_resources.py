@@ -46,7 +46,7 @@ def kill_trials(tmp_path, channel, cli, trials, seed):
             assert not reader.finished and stamps, reader.status()
             lost = killed_at - stamps[-1] / 1e9
             assert lost <= 1.0 + 0.3, (k, lost)  # at most a chunk (1 s) and its compression
-            assert mcap_library_messages(log) == reader.recovered
+            assert mcap_library_messages(log) == reader.message_records  # a batch of frames is one record
             replay = cli("replay", log, "--json")
             assert replay.returncode == 0 and "not finished" in replay.stdout, replay.stderr
             time.sleep(0.6)  # the boards' watchdogs drop the axes to IDLE before the next trial

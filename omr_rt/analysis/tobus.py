@@ -7,7 +7,7 @@ import time
 import can
 
 from ..logs.canformat import frame_to_message
-from ..logs.layout import FRAME_TOPICS, RX_TOPIC, TX_TOPIC
+from ..logs.layout import FRAME_COUNTS_METADATA, FRAME_TOPICS, RX_TOPIC, TX_TOPIC
 from ..logs.reader import McapLog
 
 DIRECTIONS = {"rx": (RX_TOPIC,), "tx": (TX_TOPIC,), "both": FRAME_TOPICS}
@@ -20,18 +20,23 @@ def frames(path, direction: str = "both"):
 
 
 def count_frames(path, direction: str = "both") -> int | None:
-    """Frames in a finished file, from its summary (cheap); None for a file cut short."""
+    """Frames in a finished file, from its metadata or summary (cheap); None for a file cut short.
+    A CDR file holds a tick's frames per message: its frame counts are metadata written at the end."""
     from mcap.reader import make_reader
 
+    topics = set(DIRECTIONS[direction])
     try:
         with open(path, "rb") as fh:
-            summary = make_reader(fh).get_summary()
+            reader = make_reader(fh)
+            summary = reader.get_summary()
+            counts = next((m.metadata for m in reader.iter_metadata() if m.name == FRAME_COUNTS_METADATA), None)
     except Exception:
         return None
     if summary is None or summary.statistics is None:
         return None
-    topics = set(DIRECTIONS[direction])
-    ids = [cid for cid, ch in summary.channels.items() if ch.topic in topics]
+    if counts is not None:
+        return sum(int(counts.get(topic, 0)) for topic in topics)
+    ids = [cid for cid, ch in summary.channels.items() if ch.topic in topics]  # older files: a frame a message
     return sum(summary.statistics.channel_message_counts.get(cid, 0) for cid in ids)
 
 

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from ..canbus.budget import MAX_LOAD, Budget, Flow, bus_budget
 from ..errors import ConfigError
-from .schema import (APPROACHES, AT_END, AXES, CONTROLLER_KINDS, FRAMES, INTEGRATOR_NAMES, ON_FAULT, ON_LOG_FAILURE,
-                     ON_START, REFERENCE_NAMES, TORQUE_FRAME_BYTES, Config)
+from .schema import (APPROACHES, AT_END, AXES, CONTROLLER_KINDS, FRAMES, INTEGRATOR_NAMES, LOG_ENCODINGS, ON_FAULT,
+                     ON_LOG_FAILURE, ON_START, REFERENCE_NAMES, TORQUE_FRAME_BYTES, Config)
 
 
 def _one_of(where: str, value, choices) -> None:
@@ -160,8 +160,11 @@ def check_commands(config: Config) -> None:
 def check_logging(config: Config) -> None:
     lg = config.logging
     _one_of("[logging] on_failure", lg.on_failure, ON_LOG_FAILURE)
+    _one_of("[logging] encoding", lg.encoding, LOG_ENCODINGS)
     if not lg.chunk_interval_s > 0 or lg.rotate_bytes < 0 or lg.rotate_s < 0:
         raise ConfigError("[logging] chunk_interval_s must be > 0; rotate_bytes and rotate_s >= 0")
+    if lg.keep_bytes < 0 or not lg.keep_days >= 0:
+        raise ConfigError("[logging] keep_bytes and keep_days must be >= 0 (0: keep every file)")
 
 
 def bus_flows(config: Config) -> list[Flow]:

@@ -25,6 +25,7 @@ ON_FAULT = ("exit", "latch")
 FRAMES_OF_VELOCITY = ("body", "world")
 ON_START = ("hold", "trajectory")
 ON_LOG_FAILURE = ("continue", "stop")
+LOG_ENCODINGS = ("cdr", "json")  # ROS 2 CDR (binary, a fifth of JSON's size), or JSON for mcap cat
 TORQUE_FRAME_BYTES = (4, 8)
 
 
@@ -308,6 +309,9 @@ class LoggingConfig:
     rotate_bytes: int = 0  # start a new file past this size; 0: never
     rotate_s: float = 0.0  # start a new file after this long; 0: never
     on_failure: str = "continue"  # ON_LOG_FAILURE: the log cannot be written (disk full): go on, or stop
+    encoding: str = "cdr"  # LOG_ENCODINGS
+    keep_bytes: int = 0  # remove the oldest finished files past this total; 0: keep all
+    keep_days: float = 0.0  # remove finished files older than this; 0: keep all
 
 
 @dataclass(frozen=True)

@@ -177,7 +177,9 @@ class Daemon:
                                     cfg.controller.upper_bounds, mode)
                 lg = cfg.logging
                 self.log = LogClient(lg.folder, self.options.log, cfg.source, cfg.text, lg.chunk_interval_s,
-                                     lg.rotate_bytes, lg.rotate_s, info, loop_cpus=d.cpu_affinity)
+                                     lg.rotate_bytes, lg.rotate_s, info, loop_cpus=d.cpu_affinity, encoding=lg.encoding,
+                                     keep_bytes=lg.keep_bytes, keep_days=lg.keep_days,
+                                     blocking=self.options.lockstep)  # lockstep waits for the logger, never drops
             if cfg.commands.enabled:
                 self.link = CommandLink(cfg, background_cpus(d.cpu_affinity))
                 self.event("info", "commands", f"listening on {self.link.path}")

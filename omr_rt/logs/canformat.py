@@ -5,7 +5,9 @@ Registered through python-can's ``can.io.message_writer`` and
 ``can.Logger("out.mcap")``, ``python -m can.logger -f out.mcap``,
 ``python -m can.logconvert run.mcap run.asc`` and ``python -m can.player
 run.mcap`` work. Frames go to ``/can/rx`` or ``/can/tx`` by ``msg.is_rx``, in
-the same JSON layout the daemon writes, so ``omr-rt replay`` reads either.
+JSON, one message per frame (``[logging] encoding = "json"``'s layout), so
+``omr-rt replay`` reads them; the reader reads the daemon's files in either
+encoding, a frame at a time.
 """
 
 from __future__ import annotations
@@ -13,7 +15,8 @@ from __future__ import annotations
 import can
 from can.io.generic import MessageReader, SizedMessageWriter
 
-from .layout import FRAME_TOPICS, RX_TOPIC, SOURCE_METADATA, TX_TOPIC, frame_message
+from ..canbus.frames import from_message
+from .layout import FRAME_TOPICS, RX_TOPIC, SOURCE_METADATA, TX_TOPIC
 from .reader import McapLog
 from .writer import LogWriter
 
@@ -22,15 +25,11 @@ class McapCanWriter(SizedMessageWriter):
     def __init__(self, file, **kwargs):
         if not isinstance(file, (str, bytes)) and not hasattr(file, "__fspath__"):
             raise ValueError("the MCAP writer needs a file name")
-        self._writer = LogWriter(file)
+        self._writer = LogWriter(file, encoding="json")
         self._writer.add_metadata(SOURCE_METADATA, {"writer": "python-can"})
 
     def on_message_received(self, msg: can.Message) -> None:
-        topic = RX_TOPIC if msg.is_rx else TX_TOPIC
-        data = b"" if msg.is_remote_frame else bytes(msg.data)
-        self._writer.add(topic, int(msg.timestamp * 1e9),
-                         frame_message(msg.timestamp, msg.arbitration_id, data, msg.is_remote_frame,
-                                       msg.is_extended_id, msg.is_error_frame, msg.dlc))
+        self._writer.add_frames(RX_TOPIC if msg.is_rx else TX_TOPIC, [from_message(msg)])
 
     def file_size(self) -> int:
         return self._writer.bytes_written()

@@ -3,8 +3,10 @@
 Everything that writes or reads an omr-rt MCAP file takes its names from
 here (after the mcap library's ``well_known.py`` and ``records.py``).
 
-Channels (message encoding ``json``, a ``jsonschema`` schema each; Foxglove
-and ``mcap cat --json`` decode them with no code of this project):
+Channels (the JSON encoding: message encoding ``json``, a ``jsonschema`` schema
+each, one message per frame; :mod:`omr_rt.logs.cdr` has the same channels in
+ROS 2 CDR, a tick's frames in one message. Foxglove decodes either with no code
+of this project, ``mcap cat --json`` the JSON):
 
   /omr/state    per control step: t, q, qdot, q_d, qdot_d, qddot_d, tau, tau_ct, tau_lv, f, a
   /can/rx       every frame received, fields as ROS 2 can_msgs/msg/Frame plus the bus timestamp
@@ -44,6 +46,7 @@ CONFIG_METADATA = "omr_rt.config"  # source, toml: the effective config
 RUN_METADATA = "omr_rt.run"  # controller, trajectory, dt_s, bounds, mode: how to read the state channel
 SUMMARY_METADATA = "omr_rt.summary"  # json: the run's summary, written at its end
 SOURCE_METADATA = "omr_rt.source"  # writer: a file written by python-can's tools
+FRAME_COUNTS_METADATA = "omr_rt.frame_counts"  # /can/rx, /can/tx: frames per channel, written at the end
 EVENT_LEVELS = ("info", "warning", "fault")
 
 # -- schemas ---------------------------------------------------------------------------

@@ -1,4 +1,10 @@
-"""Writing an MCAP log with the channels of :mod:`omr_rt.logs.layout`.
+"""Writing an MCAP log with the channels of :mod:`omr_rt.logs.layout`, in either encoding.
+
+``encoding="cdr"`` (the daemon's default): ROS 2 CDR with ``ros2msg`` schemas
+(:mod:`omr_rt.logs.cdr`); a tick's frames are one message per direction.
+``encoding="json"``: JSON with ``jsonschema`` schemas, one message per frame,
+for people who read logs with ``mcap cat``. A channel without a CDR codec is
+JSON in either file.
 
 Chunks are zstd-compressed and closed at least every ``chunk_interval_s`` of
 log time (:meth:`LogWriter.maybe_flush`), so a crash loses at most that much.
@@ -12,23 +18,31 @@ from pathlib import Path
 import orjson
 from mcap.writer import CompressionType, Writer
 
+from ..canbus.frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_RTR
 from ..errors import LogError
 from ..metrics.record import RunRecord
-from .layout import CHANNELS, CONFIG_METADATA, STATE_TOPIC, state_message
+from . import cdr
+from .layout import CHANNELS, CONFIG_METADATA, FRAME_COUNTS_METADATA, FRAME_TOPICS, STATE_TOPIC, frame_message, \
+    state_message
 
-PROFILE = ""  # plain MCAP: no ROS profile
+PROFILE = ""  # plain MCAP: no ROS profile (the CDR channels need none to be decoded)
+ENCODINGS = ("cdr", "json")
 _dumps = orjson.dumps  # compact, valid JSON (NaN becomes null), several times faster than json
 
 
 class LogWriter:
     """start -> add -> finish, after the mcap library's own lifecycle.
 
-    Not for the real-time path: JSON encoding costs microseconds per message;
-    the daemon runs this in its logger process.
+    Not for the real-time path: encoding costs microseconds per message; the
+    daemon runs this in its logger process.
     """
 
-    def __init__(self, path: str | Path, chunk_interval_s: float = 1.0, chunk_size: int = 4 * 1024 * 1024):
+    def __init__(self, path: str | Path, chunk_interval_s: float = 1.0, chunk_size: int = 4 * 1024 * 1024,
+                 encoding: str = "json"):
+        if encoding not in ENCODINGS:
+            raise LogError(f"unknown log encoding {encoding!r} (known: {', '.join(ENCODINGS)})")
         self.path = Path(path)
+        self.encoding = encoding
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._stream = open(self.path, "wb")
@@ -37,21 +51,45 @@ class LogWriter:
         self._writer = Writer(self._stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile=PROFILE, library="omr-rt")
         self._channels: dict[str, int] = {}
+        self._encoders: dict[str, object] = {}
         for topic, schema in CHANNELS.items():
-            schema_id = self._writer.register_schema(
-                name=schema["title"], encoding="jsonschema", data=json.dumps(schema).encode()
-            )
-            self._channels[topic] = self._writer.register_channel(
-                topic=topic, message_encoding="json", schema_id=schema_id
-            )
+            codec = cdr.CODECS.get(topic) if encoding == "cdr" else None
+            if codec is None:
+                schema_id = self._writer.register_schema(schema["title"], "jsonschema", json.dumps(schema).encode())
+                self._channels[topic] = self._writer.register_channel(topic, "json", schema_id)
+                self._encoders[topic] = _dumps
+            else:
+                schema_id = self._writer.register_schema(codec.name, cdr.SCHEMA_ENCODING, codec.definition.encode())
+                self._channels[topic] = self._writer.register_channel(topic, cdr.MESSAGE_ENCODING, schema_id)
+                self._encoders[topic] = codec.encode
+        self._batched = {t for t in FRAME_TOPICS if encoding == "cdr" and t in cdr.CODECS}
         self._sequence = dict.fromkeys(self._channels, 0)
         self._chunk_interval_ns = int(chunk_interval_s * 1e9)
         self._last_flush_ns: int | None = None
         self.messages = 0
+        self.frames = dict.fromkeys(FRAME_TOPICS, 0)
         self.finished = False
+        self._stream.flush()  # the file is an MCAP file from now on, also if the writer is killed at once
 
     def add(self, topic: str, log_time_ns: int, message: dict) -> None:
-        self.add_encoded(topic, log_time_ns, _dumps(message))
+        """One message, a dict with the fields of the channel's JSON schema."""
+        self.add_encoded(topic, log_time_ns, self._encoders[topic](message))
+
+    def add_frames(self, topic: str, frames: list, common_stamp: float | None = None) -> None:
+        """A tick's frame records of one direction: received ones (timestamp, id, flags, dlc, data),
+        or sent ones (id, flags, dlc, data) sent at ``common_stamp`` [s]. One message in a CDR
+        file (its first frame's time), one per frame in a JSON file."""
+        if not frames:
+            return
+        self.frames[topic] += len(frames)
+        if topic in self._batched:
+            stamp = frames[0][0] if common_stamp is None else common_stamp
+            self.add_encoded(topic, int(stamp * 1e9), cdr.encode_frame_records(frames, common_stamp))
+            return
+        for frame in frames:
+            stamp, (ident, flags, dlc, data) = (frame[0], frame[1:]) if common_stamp is None else (common_stamp, frame)
+            self.add(topic, int(stamp * 1e9), frame_message(stamp, ident, data, bool(flags & FLAG_RTR),
+                                                            bool(flags & FLAG_EXTENDED), bool(flags & FLAG_ERROR), dlc))
 
     def add_encoded(self, topic: str, log_time_ns: int, data: bytes) -> None:
         channel = self._channels[topic]
@@ -79,11 +117,12 @@ class LogWriter:
         return self._stream.tell()
 
     def finish(self) -> None:
-        """Write the summary and index and close the file."""
+        """Write the frame counts, the summary and index, and close the file."""
         if self.finished:
             return
         self.finished = True
         try:
+            self._writer.add_metadata(FRAME_COUNTS_METADATA, {t: str(n) for t, n in self.frames.items()})
             self._writer.finish()
         finally:
             self._stream.close()
