@@ -6,7 +6,7 @@ import importlib
 import sys
 
 SECTIONS = ("controller", "simulator", "localcan", "localcan_load", "firmware_sim_cpu", "daemon", "daemon_loaded",
-            "replay", "identification")
+            "log_size", "replay", "identification")
 
 
 def _cell(x) -> str:

@@ -1,16 +1,16 @@
-"""``omr-rt replay``'s report over a synthetic one-hour 1 kHz log, beside the mcap library's reader
-with json.loads. Each reader runs in a process of its own (:mod:`bench.replay_read`), so that peak
-memory is its own."""
+"""``omr-rt replay``'s report over the synthetic one-hour 1 kHz logs of :mod:`bench.log_size`, CDR and
+JSON, beside the mcap library's reader with json.loads on the JSON one. Each reader runs in a process of
+its own (:mod:`bench.replay_read`), so that peak memory is its own. Messages are counted as the report
+sees them: a CDR message holding a tick's frames counts as its frames."""
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 from .common import ROOT, Row
+from .log_size import HOUR_S, log_file, seconds
 
 
 def _measure(reader: str, path: Path) -> tuple[float, float]:
@@ -21,15 +21,13 @@ def _measure(reader: str, path: Path) -> tuple[float, float]:
 
 
 def rows() -> list[Row]:
-    seconds = float(os.environ.get("OMR_BENCH_REPLAY_S", "3600"))
-    path = Path(tempfile.gettempdir()) / f"omr-bench-replay-{int(seconds)}s.mcap"
-    if not path.exists():  # kept between runs: writing an hour takes minutes
-        subprocess.run([sys.executable, "-m", "bench.synth_log", str(path) + ".tmp", str(seconds)], cwd=ROOT,
-                       check=True)
-        os.replace(str(path) + ".tmp", path)
-    ours_rate, ours_mem = _measure("ours", path)
-    base_rate, base_mem = _measure("mcap", path)
-    label = f"{seconds / 3600:g} h" if seconds >= 3600 else f"{seconds:g} s"
-    base = "mcap make_reader loop + json.loads"
-    return [Row(f"replay report, {label} at 1 kHz: messages/s", ours_rate, base_rate, base, ">= 200000"),
-            Row("  peak memory [MB]", ours_mem, base_mem, base, "<= 300")]
+    cdr, json_log = log_file("cdr"), log_file("json")
+    cdr_rate, cdr_mem = _measure("ours", cdr)
+    json_rate, json_mem = _measure("ours", json_log)
+    base_rate, base_mem = _measure("mcap", json_log)
+    label = f"{seconds() / HOUR_S:g} h" if seconds() >= HOUR_S else f"{seconds():g} s"
+    base = "mcap make_reader loop + json.loads (JSON log)"
+    return [Row(f"replay report, {label} at 1 kHz, CDR log: messages/s", cdr_rate, base_rate, base, ">= 200000"),
+            Row("  peak memory [MB]", cdr_mem, base_mem, base, "<= 300"),
+            Row(f"replay report, {label} at 1 kHz, JSON log: messages/s", json_rate, base_rate, base, ">= 200000"),
+            Row("  peak memory [MB]", json_mem, base_mem, base, "<= 300")]

@@ -1,11 +1,12 @@
 """Reading omr-rt MCAP logs, whole or cut short by a crash, in constant memory.
 
-Records are read in file order with the mcap library's StreamReader, so no
-summary or index is needed: a file whose writer died is read up to its last
-complete chunk, and :class:`McapLog` says how many messages it recovered and
-whether the file was finished (its footer present). The records inside a chunk
-are parsed here with ``struct`` on the decompressed bytes (the library's
-per-record objects cost more than the rest of a replay together).
+Records are read in file order, so no summary or index is needed: a file
+whose writer died is read up to its last complete chunk, and :class:`McapLog`
+says how many messages it recovered and whether the file was finished (its
+footer present). The records are parsed here with ``struct`` (the mcap
+library's StreamReader builds an object per record, a MessageIndex entry
+included, which cost more than the rest of a replay together); the message
+indexes are skipped unread.
 
 Both encodings read as the same dicts (the fields of the JSON schemas in
 :mod:`omr_rt.logs.layout`): JSON with orjson, CDR with the codecs of
@@ -21,8 +22,6 @@ from pathlib import Path
 
 import orjson
 import zstandard
-from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
 
 from ..errors import LogError
 from ..metrics.record import STATE_FIELDS, RecordBuilder, RunRecord
@@ -30,24 +29,45 @@ from . import cdr
 from .layout import CONFIG_METADATA, STATE_TOPIC, RunInfo, parse_run_metadata
 
 MAGIC = b"\x89MCAP0\r\n"
-OP_SCHEMA, OP_CHANNEL, OP_MESSAGE = 0x03, 0x04, 0x05
+OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_METADATA = 0x02, 0x03, 0x04, 0x05, 0x06, 0x0C
 _RECORD_HEAD = struct.Struct("<BQ")  # opcode, length
 _MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
-_U16, _U32 = struct.Struct("<H"), struct.Struct("<I")
+_CHUNK_HEAD = struct.Struct("<QQQI")  # message start and end time, uncompressed size and crc
+_U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 _ZERO = (0.0, 0.0, 0.0)
+_RECORD_LIMIT = 1 << 30
 _SINGLE, _BATCH, _UNKNOWN = 0, 1, 2
 
 
-def _chunk_bytes(chunk: Chunk) -> bytes:
-    if chunk.compression == "zstd":
-        return zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=chunk.uncompressed_size)
-    if chunk.compression == "lz4":
+class EndOfFile(Exception):
+    """The file ends inside a record: it was cut short."""
+
+
+def _chunk_bytes(body: memoryview) -> bytes:
+    """A Chunk record's records, decompressed."""
+    _, _, uncompressed_size, _ = _CHUNK_HEAD.unpack_from(body)
+    compression, at = _string(body, 28)
+    size = _U64.unpack_from(body, at)[0]
+    data = body[at + 8:at + 8 + size]
+    if compression == "zstd":
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=uncompressed_size)
+    if compression == "lz4":
         import lz4.frame
 
-        return lz4.frame.decompress(chunk.data)
-    if chunk.compression == "":
-        return chunk.data
-    raise LogError(f"unknown chunk compression {chunk.compression!r}")
+        return lz4.frame.decompress(data)
+    if compression == "":
+        return bytes(data)
+    raise LogError(f"unknown chunk compression {compression!r}")
+
+
+def _map(data, offset: int) -> dict[str, str]:
+    """A u32-length-prefixed map of strings."""
+    end = offset + 4 + _U32.unpack_from(data, offset)[0]
+    out, at = {}, offset + 4
+    while at < end:
+        key, at = _string(data, at)
+        out[key], at = _string(data, at)
+    return out
 
 
 def _string(data, offset: int) -> tuple[str, int]:
@@ -96,23 +116,51 @@ class McapLog:
             raise LogError(f"{self.path}: read once already; open it again with McapLog() for another pass")
         wanted = set(topics) if topics else None
         try:
-            for record in StreamReader(self._stream, emit_chunks=True, record_size_limit=1 << 30).records:
-                if isinstance(record, Chunk):
-                    yield from self._chunk_messages(record, wanted)
-                elif isinstance(record, Message):
-                    yield from self._decoded(record.channel_id, record.log_time, memoryview(record.data), wanted)
-                elif isinstance(record, Schema):
-                    self._schemas[record.id] = record.name
-                elif isinstance(record, Channel):
-                    self._add_channel(record.id, record.topic, record.message_encoding, record.schema_id)
-                elif isinstance(record, Metadata):
-                    self.metadata[record.name] = dict(record.metadata)
-                elif isinstance(record, Footer):
-                    self.finished = True
+            yield from self._records(wanted)
         except Exception as exc:  # a truncated or damaged file: keep what was complete
             self.error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
         finally:
             self._stream.close()
+
+    def _records(self, wanted):
+        """The file's records in order; a chunk's messages as they are met."""
+        stream = self._stream
+        stream.seek(len(MAGIC))
+        read, head = stream.read, _RECORD_HEAD.unpack
+        while True:
+            first = read(9)
+            if len(first) < 9:
+                raise EndOfFile()
+            opcode, length = head(first)
+            if length > _RECORD_LIMIT:
+                raise LogError(f"a record of {length} bytes at offset {stream.tell() - 9}: the file is damaged")
+            if opcode not in (OP_CHUNK, OP_MESSAGE, OP_SCHEMA, OP_CHANNEL, OP_METADATA, OP_FOOTER):
+                stream.seek(length, 1)  # message indexes, the summary: not needed
+                continue
+            body = memoryview(read(length))
+            if len(body) < length:
+                raise EndOfFile()
+            if opcode == OP_CHUNK:
+                yield from self._chunk_messages(body, wanted)
+            elif opcode == OP_MESSAGE:
+                channel_id, _, log_time, _ = _MESSAGE_HEAD.unpack_from(body)
+                yield from self._decoded(channel_id, log_time, body[22:], wanted)
+            elif opcode == OP_METADATA:
+                name, at = _string(body, 0)
+                self.metadata[name] = _map(body, at)
+            elif opcode == OP_FOOTER:
+                self.finished = True
+                return
+            else:
+                self._schema_or_channel(opcode, body, 0)
+
+    def _schema_or_channel(self, opcode: int, data, body: int) -> None:
+        if opcode == OP_CHANNEL:  # id u16, schema id u16, topic, message encoding, metadata
+            channel_id, schema_id = _U16.unpack_from(data, body)[0], _U16.unpack_from(data, body + 2)[0]
+            topic, at = _string(data, body + 4)
+            self._add_channel(channel_id, topic, _string(data, at)[0], schema_id)
+        else:  # schema: id u16, name, encoding, data
+            self._schemas[_U16.unpack_from(data, body)[0]] = _string(data, body + 2)[0]
 
     def _add_channel(self, channel_id: int, topic: str, message_encoding: str, schema_id: int) -> None:
         self.channels[channel_id] = topic
@@ -138,8 +186,8 @@ class McapLog:
         else:
             self.undecoded += 1
 
-    def _chunk_messages(self, chunk: Chunk, wanted):
-        """The messages of one complete chunk, parsed with struct."""
+    def _chunk_messages(self, chunk: memoryview, wanted):
+        """The messages of one complete chunk."""
         data = memoryview(_chunk_bytes(chunk))
         decoders = self._decoders
         end, offset = len(data), 0
@@ -158,12 +206,8 @@ class McapLog:
                         yield topic, log_time, decode(data[body + 22:offset])
                 else:
                     yield from self._decoded(channel_id, log_time, data[body + 22:offset], wanted)
-            elif opcode == OP_CHANNEL:  # id u16, schema id u16, topic, message encoding, metadata
-                channel_id, schema_id = _U16.unpack_from(data, body)[0], _U16.unpack_from(data, body + 2)[0]
-                topic, at = _string(data, body + 4)
-                self._add_channel(channel_id, topic, _string(data, at)[0], schema_id)
-            elif opcode == OP_SCHEMA:  # id u16, name, encoding, data
-                self._schemas[_U16.unpack_from(data, body)[0]] = _string(data, body + 2)[0]
+            elif opcode == OP_CHANNEL or opcode == OP_SCHEMA:
+                self._schema_or_channel(opcode, data, body)
 
     def status(self) -> str:
         if self.finished:
