@@ -21,15 +21,15 @@ from __future__ import annotations
 
 import math
 import os
-import random
 import resource
 import statistics
 import sys
 import time
 
+import numpy as np
+
 from omr_rt import config as config_mod
 from omr_rt.canbus import cansimple as cs
-from omr_rt.canbus.frames import FLAG_RTR
 from omr_rt.control.trajectories import make_trajectory
 from omr_rt.logs.layout import frames_received, frames_sent, run_metadata, state_record, timing_record
 from omr_rt.logs.logger import LogClient
@@ -41,42 +41,63 @@ WHEEL_RADIUS, WHEEL_DISTANCE = 0.05, 0.2
 HEARTBEAT = cs.Heartbeat(0, 8).encode()
 
 
-def ticks(seconds: float, seed: int = 1):
-    """The record batches of ``seconds`` of 1 kHz ticks, one list per tick."""
-    rng = random.Random(seed)
-    gauss, uniform, lognorm = rng.gauss, rng.uniform, rng.lognormvariate
+def _ar1(noise: np.ndarray, start: np.ndarray, keep: float = 0.995) -> np.ndarray:
+    """e[k] = keep e[k-1] + noise[k], row by row (a slowly wandering tracking error)."""
+    out = np.empty_like(noise)
+    e = start
+    for k in range(len(noise)):
+        e = keep * e + noise[k]
+        out[k] = e
+    return out
+
+
+def ticks(seconds: float, seed: int = 1, block: int = 1000):
+    """The record batches of ``seconds`` of 1 kHz ticks, one list per tick (numbers drawn a block
+    of ticks at a time: generating must cost less than logging, or it would be the bottleneck)."""
+    rng = np.random.default_rng(seed)
     cfg = config_mod.from_dict({})
     reference = make_trajectory(cfg.trajectory, "daisy", cfg.controller)
     wall0 = 1.8e9
-    error = [0.0, 0.0, 0.0]
-    wheel_pos = [0.0, 0.0, 0.0]
+    error = np.zeros(3)
+    wheel_pos = np.zeros(3)
+    angles = np.array(WHEEL_ANGLES)
     enc, torque = cs.ENCODER_LAYOUT.pack, cs.TORQUE_LAYOUT.pack
-    for k in range(int(seconds / DT)):
-        t = k * DT
-        ref = reference.sample(t)  # periodic: an hour goes round it many times
-        error = [0.995 * e + gauss(0.0, 1e-4) for e in error]
-        q = tuple(a + e for a, e in zip(ref.q, error))
-        qdot = tuple(v + gauss(0.0, 3e-3) for v in ref.qdot)
-        phi = q[2]
-        stamp = wall0 + t + 150e-6 + uniform(0.0, 40e-6)
-        rx = []
-        for i, node in enumerate(NODES):
-            a = WHEEL_ANGLES[i] + phi
-            speed = (-math.sin(a) * qdot[0] + math.cos(a) * qdot[1] + WHEEL_DISTANCE * qdot[2]) / WHEEL_RADIUS
-            speed_rev = speed / (2 * math.pi) + gauss(0.0, 0.01)
-            wheel_pos[i] += speed_rev * DT
-            stamp += uniform(5e-6, 25e-6)
-            rx.append((stamp, node << 5 | 0x09, 0, 8, enc(wheel_pos[i], speed_rev)))
-        if k % 100 == 0:
-            rx += [(stamp + 30e-6, node << 5 | 0x01, 0, 8, HEARTBEAT) for node in NODES]
-        tau = tuple(0.4 * math.sin(3 * t + i) + gauss(0.0, 0.02) for i in range(3))
-        sent_at = wall0 + t + 400e-6 + uniform(0.0, 60e-6)
-        tx = [(node << 5 | 0x0E, 0, 4, torque(tau[i])) for i, node in enumerate(NODES)]
-        wall_ns = int((wall0 + t + 450e-6) * 1e9)
-        yield [frames_received(rx), frames_sent(tx, sent_at),
-               state_record(wall_ns, t, q, qdot, ref.q, ref.qdot, ref.qddot, tau, tau, (0.0, 0.0, 0.0),
-                            (1.0, 1.0, 1.0), (1.0, 1.0, 1.0)),
-               timing_record(wall_ns, k, lognorm(1.6, 0.6), 35.0 + lognorm(2.0, 0.7), 0)]
+    total = int(seconds / DT)
+    for first in range(0, total, block):
+        n = min(block, total - first)
+        t = (first + np.arange(n)) * DT
+        refs = [reference.sample(x) for x in t.tolist()]  # periodic: an hour goes round it many times
+        q_d = np.array([r.q for r in refs])
+        qdot_d = np.array([r.qdot for r in refs])
+        err = _ar1(rng.normal(0.0, 1e-4, (n, 3)), error)
+        error = err[-1]
+        q = q_d + err
+        qdot = qdot_d + rng.normal(0.0, 3e-3, (n, 3))
+        a = angles[None, :] + q[:, 2:3]
+        speed = (-np.sin(a) * qdot[:, 0:1] + np.cos(a) * qdot[:, 1:2] + WHEEL_DISTANCE * qdot[:, 2:3]) / WHEEL_RADIUS
+        speed_rev = speed / (2 * math.pi) + rng.normal(0.0, 0.01, (n, 3))
+        pos = wheel_pos + np.cumsum(speed_rev * DT, axis=0)
+        wheel_pos = pos[-1]
+        rx_stamps = (wall0 + t + 150e-6)[:, None] + rng.uniform(0.0, 40e-6, (n, 1)) \
+            + np.cumsum(rng.uniform(5e-6, 25e-6, (n, 3)), axis=1)
+        tau = 0.4 * np.sin(3 * t[:, None] + np.arange(3)[None, :]) + rng.normal(0.0, 0.02, (n, 3))
+        sent = wall0 + t + 400e-6 + rng.uniform(0.0, 60e-6, n)
+        latency = rng.lognormal(1.6, 0.6, n)
+        compute = 35.0 + rng.lognormal(2.0, 0.7, n)
+        columns = (t.tolist(), q.tolist(), qdot.tolist(), pos.tolist(), speed_rev.tolist(), rx_stamps.tolist(),
+                   tau.tolist(), sent.tolist(), latency.tolist(), compute.tolist())
+        for i, (tk, qk, qdk, pk, vk, sk, tauk, sentk, lat, comp) in enumerate(zip(*columns)):
+            k = first + i
+            rx = [(sk[j], node << 5 | 0x09, 0, 8, enc(pk[j], vk[j])) for j, node in enumerate(NODES)]
+            if k % 100 == 0:
+                rx += [(sk[2] + 30e-6, node << 5 | 0x01, 0, 8, HEARTBEAT) for node in NODES]
+            tx = [(node << 5 | 0x0E, 0, 4, torque(tauk[j])) for j, node in enumerate(NODES)]
+            wall_ns = int((wall0 + tk + 450e-6) * 1e9)
+            ref = refs[i]
+            yield [frames_received(rx), frames_sent(tx, sentk),
+                   state_record(wall_ns, tk, tuple(qk), tuple(qdk), ref.q, ref.qdot, ref.qddot, tuple(tauk),
+                                tuple(tauk), (0.0, 0.0, 0.0), (1.0, 1.0, 1.0), (1.0, 1.0, 1.0)),
+                   timing_record(wall_ns, k, lat, comp, 0)]
 
 
 def _cpu_s(pid: int) -> float:

@@ -17,23 +17,39 @@ from daemonrig import ROOT, finish, start_daemon, write_config
 from simhost import ProcessSim
 
 
-@pytest.fixture(scope="module")
-def lockstep_log(tmp_path_factory):
+def lockstep_run(folder, encoding: str):
     """One 3 s lockstep run of the daemon against the simulator: (log, run --json summary)."""
-    folder = tmp_path_factory.mktemp("replay")
     import os
     os.environ.setdefault("OMR_LOCALCAN_DIR", str(folder))
-    cfg = write_config(folder, "[logging]\nchunk_interval_s = 0.02\n")  # lockstep is fast: many chunks
-    sim = ProcessSim("replay-fixture", cfg, lockstep=True)
-    code, summary, err = finish(start_daemon("replay-fixture", cfg, "--lockstep", "--duration", 3,
-                                             log=folder / "run.mcap"))
+    # lockstep is fast: many chunks
+    cfg = write_config(folder, f'[logging]\nchunk_interval_s = 0.02\nencoding = "{encoding}"\n', name=f"{encoding}.toml")
+    sim = ProcessSim(f"replay-{encoding}", cfg, lockstep=True)
+    code, summary, err = finish(start_daemon(f"replay-{encoding}", cfg, "--lockstep", "--duration", 3,
+                                             log=folder / f"run-{encoding}.mcap"))
     sim.stop()
     assert code == 0, err
-    return folder / "run.mcap", summary
+    return folder / f"run-{encoding}.mcap", summary
 
 
-def test_report_has_the_keys_and_values_of_run_json(lockstep_log, cli):
-    log, run_summary = lockstep_log
+@pytest.fixture(scope="module")
+def lockstep_log(tmp_path_factory):
+    """The daemon's default encoding, CDR."""
+    return lockstep_run(tmp_path_factory.mktemp("replay"), "cdr")
+
+
+@pytest.fixture(scope="module")
+def json_lockstep_log(tmp_path_factory):
+    return lockstep_run(tmp_path_factory.mktemp("replay-json"), "json")
+
+
+@pytest.fixture(params=["cdr", "json"])
+def either_log(request):
+    """The same tests over a log in either encoding."""
+    return request.getfixturevalue("lockstep_log" if request.param == "cdr" else "json_lockstep_log")
+
+
+def test_report_has_the_keys_and_values_of_run_json(either_log, cli):
+    log, run_summary = either_log
     result = cli("replay", log, "--json")
     assert result.returncode == 0, result.stderr
     replayed = json.loads(result.stdout)
@@ -50,11 +66,12 @@ def test_report_has_the_keys_and_values_of_run_json(lockstep_log, cli):
                                                         "stopped"]
 
 
-def test_rerun_with_the_same_config_reproduces_the_torques(lockstep_log):
-    log, summary = lockstep_log
+def test_rerun_with_the_same_config_reproduces_the_torques(either_log):
+    log, summary = either_log
     same = rerun(log)
     assert same["steps"] == summary["ticks"]
-    assert same["max_abs_difference_nm"] <= 1e-5
+    # the same float64 inputs through the same code: the float32 torques on the wire exactly
+    assert same["max_torque_difference_nm"] == [0.0, 0.0, 0.0]
 
 
 def test_rerun_with_a_changed_gain_differs(lockstep_log, tmp_path, cli):
@@ -102,8 +119,8 @@ def test_plot_and_compare(lockstep_log, tmp_path, cli):
     assert (tmp_path / "p.png").stat().st_size > 50_000
 
 
-def test_python_can_round_trip_mcap_asc(lockstep_log, tmp_path):
-    log, _ = lockstep_log
+def test_python_can_round_trip_mcap_asc(either_log, tmp_path):
+    log, _ = either_log
     asc = tmp_path / "run.asc"
     subprocess.run([sys.executable, "-m", "can.logconvert", str(log), str(asc)], check=True,
                    capture_output=True)
@@ -115,8 +132,8 @@ def test_python_can_round_trip_mcap_asc(lockstep_log, tmp_path):
     assert max(abs((a - ours[0]) - (b - theirs[0])) for a, b in zip(ours, theirs)) < 2e-6  # ASC has us
 
 
-def test_candump_log_export(lockstep_log, tmp_path):
-    log, _ = lockstep_log
+def test_candump_log_export(either_log, tmp_path):
+    log, _ = either_log
     out = tmp_path / "run.log"
     subprocess.run([sys.executable, "-m", "can.logconvert", str(log), str(out)], check=True, capture_output=True)
     lines = out.read_text().splitlines()
@@ -204,3 +221,58 @@ def test_a_second_pass_over_one_mcaplog_is_refused_not_empty(lockstep_log):
     assert sum(1 for _ in log.messages(topics=["/omr/timing"])) == lockstep_log[1]["ticks"]
     with pytest.raises(LogError, match="read once already"):
         next(log.messages())
+
+
+def test_the_same_run_logged_both_ways_replays_the_same(json_lockstep_log, tmp_path, cli):
+    """The JSON log's records written again as CDR by the logger's own code: every message reads back
+    the same (but the four state fields CDR leaves out), and replay --json says the same."""
+    from omr_rt.logs.cdr import LEFT_OUT
+    from omr_rt.logs.reader import McapLog
+    from relog import relog
+
+    log, _ = json_lockstep_log
+    as_cdr = tmp_path / "as-cdr.mcap"
+    relog(log, as_cdr, "cdr")
+    json_messages = list(McapLog(log).messages())
+    cdr_log = McapLog(as_cdr)
+    cdr_messages = list(cdr_log.messages())
+    assert set(cdr_log.encodings.values()) == {"cdr"}
+    left_out = LEFT_OUT["/omr/state"]
+    assert len(cdr_messages) == len(json_messages) > 20000
+    for (topic, t, message), (cdr_topic, cdr_t, cdr_message) in zip(json_messages, cdr_messages):
+        expected = {k: v for k, v in message.items() if k not in left_out} if topic == "/omr/state" else message
+        assert (cdr_topic, cdr_t, cdr_message) == (topic, t, expected)
+    # a tick's frames are one record: about 4 records a tick instead of 9
+    assert cdr_log.message_records < 0.6 * cdr_log.recovered
+    replayed = [json.loads(cli("replay", path, "--json").stdout) for path in (log, as_cdr)]
+    for summary in replayed:
+        del summary["log"]
+    assert replayed[0] == replayed[1] and replayed[0]["ticks"] > 3000
+    assert as_cdr.stat().st_size < 0.75 * log.stat().st_size
+
+
+def test_the_mcap_librarys_own_decoders_read_every_message(lockstep_log):
+    """mcap's reader with mcap-ros2-support's decoder, as a tool of someone else's would read the file."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from omr_rt.logs.reader import McapLog
+
+    ours = list(McapLog(lockstep_log[0]).messages())
+    frames = iter(m for t, _, m in ours if t.startswith("/can/"))
+    others = iter((t, ns, m) for t, ns, m in ours if not t.startswith("/can/"))
+    decoded = 0
+    with open(lockstep_log[0], "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        assert {c.message_encoding for c in reader.get_summary().channels.values()} == {"cdr"}
+        for schema, channel, message, value in reader.iter_decoded_messages(log_time_order=False):
+            decoded += 1
+            if channel.topic.startswith("/can/"):
+                for frame in value.frames:
+                    theirs = {k: getattr(frame, k) for k in frame.__slots__}
+                    assert dict(theirs, data=list(theirs["data"])) == next(frames)
+            else:
+                topic, ns, mine = next(others)
+                assert (channel.topic, message.log_time) == (topic, ns)
+                assert {k: getattr(value, k) for k in value.__slots__} == mine
+    assert decoded > 10000 and next(frames, None) is None and next(others, None) is None

@@ -121,7 +121,7 @@ _PADS = [b"\0" * (-n % 8) for n in range(8)]
 def encode_frame_records(frames, common_stamp: float | None = None) -> bytes:
     """A tick's frame records (:mod:`omr_rt.canbus.frames`) as one message. Received frames
     carry their own timestamps; sent ones are (id, flags, dlc, data) with their ``common_stamp``."""
-    parts = [HEADER, _U32.pack(len(frames)), b"\0\0\0\0"]
+    parts = [HEADER, _U32.pack(len(frames)), b"\0\0\0\0" if frames else b""]  # the first float64 aligned to 8
     head = _FRAME_HEAD.pack
     for frame in frames:
         if common_stamp is None:
@@ -132,15 +132,19 @@ def encode_frame_records(frames, common_stamp: float | None = None) -> bytes:
                           bool(flags & FLAG_ERROR), dlc, len(data)))
         parts.append(data)
         parts.append(_PADS[(20 + len(data)) % 8])
+    if frames:
+        parts.pop()  # no padding after the last element
     return b"".join(parts)
 
 
 def _encode_frames(message: dict) -> bytes:
-    parts = [HEADER, _U32.pack(len(message["frames"])), b"\0\0\0\0"]
+    parts = [HEADER, _U32.pack(len(message["frames"])), b"\0\0\0\0" if message["frames"] else b""]
     for f in message["frames"]:
         data = bytes(f["data"])
         parts += [_FRAME_HEAD.pack(f["timestamp"], f["id"], f["is_rtr"], f["is_extended"], f["is_error"], f["dlc"],
                                    len(data)), data, _PADS[(20 + len(data)) % 8]]
+    if message["frames"]:
+        parts.pop()
     return b"".join(parts)
 
 
