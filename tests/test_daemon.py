@@ -234,3 +234,31 @@ def test_hold_on_start_holds_where_it_armed(tmp_path, channel):
     # at the speed below [daemon] rest_velocity it was stopped at, until the second daemon arms), not
     # near the daisy's start, a metre away
     assert max(abs(a - b) for a, b in zip(sim_summary["pose"], moved)) < 0.05
+
+
+def test_lockstep_waits_for_a_stopped_logger_and_drops_nothing(tmp_path, channel):
+    """In lockstep nothing is real time: with its logger stopped (SIGSTOP) for seconds -- far more
+    batches than socket and backlog hold at lockstep's speed -- the daemon waits, and the log has
+    every tick."""
+    cfg = write_config(tmp_path, "[trajectory]\nduration_s = 30.0\n")
+    log = tmp_path / "stalled.mcap"
+    sim = ProcessSim(channel, cfg, lockstep=True)
+    try:
+        daemon = start_daemon(channel, cfg, "--lockstep", "--duration", 30, log=log)
+        with open(f"/proc/{daemon.pid}/task/{daemon.pid}/children") as fh:
+            deadline = time.monotonic() + 20
+            while not (children := fh.read().split()) and time.monotonic() < deadline:
+                time.sleep(0.05)
+                fh.seek(0)
+        logger = int(children[0])  # forked first
+        time.sleep(1.0)
+        os.kill(logger, signal.SIGSTOP)
+        time.sleep(6.0)
+        os.kill(logger, signal.SIGCONT)
+        code, summary, err = finish(daemon, timeout=240)
+    finally:
+        sim.stop()
+    assert code == 0, err
+    assert summary["log_dropped_batches"] == 0 and summary["ticks"] > 30000
+    ticks = [m["tick"] for _, _, m in McapLog(log).messages(topics=["/omr/timing"])]
+    assert len(ticks) == summary["ticks"] and ticks == sorted(set(ticks))

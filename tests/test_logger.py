@@ -155,3 +155,66 @@ def test_drain_with_nothing_waiting_returns_at_once(pair):
 
 def test_the_default_backlog_is_ten_seconds_at_one_kilohertz(pair):
     assert HandOver(pair[0]).capacity == BACKLOG_BATCHES == 10_000
+
+
+def fill_blocking(handover):
+    """fill_socket for a blocking hand-over: filled without blocking, then blocking again."""
+    handover.blocking = False
+    sent = fill_socket(handover)
+    handover.blocking = True
+    return sent
+
+
+def slow_reader(peer, count, delay_s, got):
+    """The logger behind: a batch every delay_s."""
+    def read():
+        peer.settimeout(10.0)
+        while len(got) < count:
+            got.append(pickle.loads(peer.recv(1 << 20))[0][0])
+            time.sleep(delay_s)
+    thread = threading.Thread(target=read)
+    thread.start()
+    return thread
+
+
+def test_blocking_waits_for_a_slow_peer_and_drops_nothing(pair):
+    loop_end, peer = pair
+    handover = hand_over(loop_end, capacity=2, blocking=True)
+    sent = fill_blocking(handover)  # a full socket: the next flush waits
+    got = []
+    reader = slow_reader(peer, sent + 40, 0.002, got)
+    for k in range(40):
+        flush_batch(handover, sent + k)
+        assert not handover.backlog  # each flush returns once its batch is in the socket
+    reader.join(10.0)
+    assert got == list(range(sent + 40))
+    assert handover.dropped_batches == 0 and handover.batches == sent + 40 and handover.waits >= 1
+
+
+def test_not_blocking_the_same_slow_peer_loses_batches(pair):
+    loop_end, peer = pair
+    handover = hand_over(loop_end, capacity=2)
+    sent = fill_socket(handover)
+    for k in range(40):
+        flush_batch(handover, sent + k)
+    assert handover.dropped_batches == 40 - 2 + 1 and handover.waits == 0
+
+
+def test_blocking_gives_up_on_a_peer_that_takes_nothing(pair):
+    loop_end, peer = pair
+    handover = hand_over(loop_end, capacity=2, blocking=True, block_timeout_s=0.05)
+    sent = fill_blocking(handover)
+    started = time.monotonic()
+    flush_batch(handover, sent)
+    assert 0.05 <= time.monotonic() - started < 2.0  # waited, once, then back to the backlog's rules
+    assert len(handover.backlog) == 2 and handover.dropped_batches == 0 and not handover.failed
+
+
+def test_blocking_on_a_closed_peer_fails_at_once(pair):
+    loop_end, peer = pair
+    handover = hand_over(loop_end, blocking=True, block_timeout_s=30.0)
+    fill_blocking(handover)
+    peer.close()
+    started = time.monotonic()
+    flush_batch(handover, 10_000)
+    assert handover.failed is True and time.monotonic() - started < 2.0 and not handover.backlog
