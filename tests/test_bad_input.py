@@ -92,6 +92,9 @@ def test_every_field_with_a_wrong_type_is_one_line(section, key, wrong):
     ("[can]\nnode_ids = [0, 1, 70]\n", "three different ids"),
     ("[firmware_sim]\nplant_step_s = 0.01\n", "plant_step_s must not exceed"),
     ("[logging]\nrotate_bytes = -1\n", "rotate_bytes"),
+    ("[logging]\nencoding = \"protobuf\"\n", r"\[logging\] encoding must be one of cdr, json"),
+    ("[logging]\nkeep_bytes = -1\n", "keep_bytes and keep_days must be >= 0"),
+    ("[logging]\nkeep_days = -0.5\n", "keep_bytes and keep_days must be >= 0"),
     ("[trajectory.daisy]\nperiod_s = 0.0\n", "period_s must be > 0"),
 ])
 def test_out_of_range_values(text, message):
