@@ -16,9 +16,12 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
-# programs the tests drive as a person would: tmux (the terminal tests)
+# programs the tests drive as a person would: tmux (the terminal tests); Foxglove's own MCAP
+# reader and CDR decoder (node; tests/foxglove, pinned in its package.json)
 tools:
 	@command -v tmux >/dev/null 2>&1 || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq tmux)
+	@command -v npm >/dev/null 2>&1 || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq nodejs npm)
+	@test -d tests/foxglove/node_modules/@mcap/core || (cd tests/foxglove && npm install --no-audit --no-fund --silent)
 
 demo: $(STAMP)
 	$(BIN)/omr-rt demo

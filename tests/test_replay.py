@@ -1,6 +1,7 @@
 """omr-rt replay on logs from lockstep runs with known results, and MCAP in python-can's tools."""
 
 import json
+import shutil
 import signal
 import subprocess
 import sys
@@ -276,3 +277,37 @@ def test_the_mcap_librarys_own_decoders_read_every_message(lockstep_log):
                 assert (channel.topic, message.log_time) == (topic, ns)
                 assert {k: getattr(value, k) for k in value.__slots__} == mine
     assert decoded > 10000 and next(frames, None) is None and next(others, None) is None
+
+
+FOXGLOVE = ROOT / "tests" / "foxglove"
+
+
+@pytest.mark.skipif(shutil.which("node") is None, reason="node is not installed (make tools installs it)")
+def test_foxglove_decodes_every_message(either_log):
+    """Foxglove's own reader and decoders (@mcap/core, @foxglove/rosmsg2-serialization, run by node)
+    read every message of the file, in either encoding, to the values our reader gives."""
+    from omr_rt.logs.reader import McapLog
+
+    assert (FOXGLOVE / "node_modules" / "@mcap" / "core").is_dir(), "run make tools (npm install in tests/foxglove)"
+    out = subprocess.run(["node", "read_mcap.mjs", str(either_log[0])], cwd=FOXGLOVE, capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    theirs, ours = {}, {}
+    for line in out.stdout.splitlines():
+        topic, _, value = json.loads(line)
+        theirs.setdefault(topic, []).extend(value["frames"] if "frames" in value else [value])  # a CDR batch
+    for topic, _, value in McapLog(either_log[0]).messages():
+        ours.setdefault(topic, []).append(value)
+    assert theirs.keys() == ours.keys() and sum(map(len, ours.values())) > 20000
+    def number(v):  # JavaScript has one number type: 0.0 comes back as 0
+        if isinstance(v, dict):
+            return {k: number(x) for k, x in v.items()}
+        if isinstance(v, list):
+            return [number(x) for x in v]
+        return float(v) if isinstance(v, int) and not isinstance(v, bool) else v
+
+    def canonical(values):  # Foxglove reads in log-time order, ours in file order
+        return sorted(json.dumps(number(v), sort_keys=True) for v in values)
+
+    for topic in ours:
+        assert canonical(theirs[topic]) == canonical(ours[topic]), topic
