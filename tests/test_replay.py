@@ -245,6 +245,11 @@ def test_the_same_run_logged_both_ways_replays_the_same(json_lockstep_log, tmp_p
         assert (cdr_topic, cdr_t, cdr_message) == (topic, t, expected)
     # a tick's frames are one record: about 4 records a tick instead of 9
     assert cdr_log.message_records < 0.6 * cdr_log.recovered
+    # python-can: a can.Message per frame, in the same order, with the same bus timestamps
+    def can_frames(path):
+        return [(m.timestamp, m.arbitration_id, m.is_rx, m.is_remote_frame, m.dlc, bytes(m.data))
+                for m in can.LogReader(str(path))]
+    assert can_frames(as_cdr) == can_frames(log) and len(can_frames(log)) > 18000
     replayed = [json.loads(cli("replay", path, "--json").stdout) for path in (log, as_cdr)]
     for summary in replayed:
         del summary["log"]
