@@ -6,7 +6,7 @@ import importlib
 import sys
 
 SECTIONS = ("controller", "simulator", "localcan", "localcan_load", "firmware_sim_cpu", "daemon", "daemon_loaded",
-            "defaults", "ticks", "commands", "replay", "identification")
+             "defaults", "ticks", "commands", "log_size", "replay", "identification")
 
 
 def _cell(x) -> str:

@@ -139,15 +139,15 @@ def test_sigkill_leaves_a_readable_log(tmp_path, channel):
     daemon = start_daemon(channel, cfg_path, "--duration", 30, log=log, start_new_session=True)
     time.sleep(4.5)
     assert daemon.poll() is None, daemon.communicate()
+    killed_at = time.time()
     os.killpg(daemon.pid, signal.SIGKILL)
     daemon.communicate()
     sim.stop()
     reader = McapLog(log)
-    states = [m["t"] for _, _, m in reader.messages(topics=["/omr/state"])]
+    stamps = [ns for _, ns, _ in reader.messages(topics=["/omr/state"])]
     assert not reader.finished
-    assert states, reader.status()
-    run_time = 4.5 - 0.8  # start-up (interpreter, heartbeats, arming) is about 0.5-1 s
-    assert states[-1] >= run_time - 1.0 - 0.8  # at most about one second (a chunk) lost
+    assert stamps, reader.status()
+    assert killed_at - stamps[-1] / 1e9 <= 1.0 + 0.3  # at most a chunk (1 s) and its compression lost
 
 
 def test_daemon_killed_alone_its_logger_finishes_the_file(tmp_path, channel):
@@ -234,3 +234,31 @@ def test_hold_on_start_holds_where_it_armed(tmp_path, channel):
     # at the speed below [daemon] rest_velocity it was stopped at, until the second daemon arms), not
     # near the daisy's start, a metre away
     assert max(abs(a - b) for a, b in zip(sim_summary["pose"], moved)) < 0.05
+
+
+def test_lockstep_waits_for_a_stopped_logger_and_drops_nothing(tmp_path, channel):
+    """In lockstep nothing is real time: with its logger stopped (SIGSTOP) for seconds -- far more
+    batches than socket and backlog hold at lockstep's speed -- the daemon waits, and the log has
+    every tick."""
+    cfg = write_config(tmp_path, "[trajectory]\nduration_s = 30.0\n")
+    log = tmp_path / "stalled.mcap"
+    sim = ProcessSim(channel, cfg, lockstep=True)
+    try:
+        daemon = start_daemon(channel, cfg, "--lockstep", "--duration", 30, log=log)
+        with open(f"/proc/{daemon.pid}/task/{daemon.pid}/children") as fh:
+            deadline = time.monotonic() + 20
+            while not (children := fh.read().split()) and time.monotonic() < deadline:
+                time.sleep(0.05)
+                fh.seek(0)
+        logger = int(children[0])  # forked first
+        time.sleep(1.0)
+        os.kill(logger, signal.SIGSTOP)
+        time.sleep(6.0)
+        os.kill(logger, signal.SIGCONT)
+        code, summary, err = finish(daemon, timeout=240)
+    finally:
+        sim.stop()
+    assert code == 0, err
+    assert summary["log_dropped_batches"] == 0 and summary["ticks"] > 30000
+    ticks = [m["tick"] for _, _, m in McapLog(log).messages(topics=["/omr/timing"])]
+    assert len(ticks) == summary["ticks"] and ticks == sorted(set(ticks))
