@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
+import sys
 
 from ..daemon.service import Daemon, RunOptions
 from ..errors import ConfigError
+from ..live.address import parse_address, warning
 from ..metrics.summary import format_table
 from .common import add_run_arguments, load_config, parse_duration, print_json
 
@@ -19,6 +21,8 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--log", metavar="FILE.mcap", help="log file (default: [logging] folder, by start time)")
     p.add_argument("--hold", action="store_true", help="hold once armed, whatever [daemon] on_start says")
     p.add_argument("--socket", metavar="PATH", help="the command socket (default: [commands] socket)")
+    p.add_argument("--live", nargs="?", const="", metavar="[HOST:]PORT",
+                   help="serve the run to Foxglove (default: [live] host and port, 127.0.0.1:8765)")
     p.set_defaults(func=run)
 
 
@@ -48,6 +52,16 @@ def run(args) -> int:
         config = config.replace(commands=dataclasses.replace(config.commands, socket=args.socket))
     if args.hold:
         config = config.replace(daemon=dataclasses.replace(config.daemon, on_start="hold"))
+    if args.live is not None:
+        host, port = parse_address(args.live, config.live.host, config.live.port)
+        config = config.replace(live=dataclasses.replace(config.live, enabled=True, host=host, port=port))
+        from ..config.checks import check_live
+
+        check_live(config)
+    if config.live.enabled:
+        line = warning(config.live.host, config.live.port, bool(config.live.tls_cert))
+        if line:
+            print(f"omr-rt: warning: {line}", file=sys.stderr)
     options = RunOptions(controller=args.controller, trajectory=args.trajectory,
                          duration_s=parse_duration(args), lockstep=args.lockstep,
                          interface=args.interface, channel=args.channel, log=args.log)

@@ -9,6 +9,9 @@ Requests (``id``, any JSON value, is echoed in the answer; ``source`` names the 
   {"cmd": "stop"}  {"cmd": "hold"}  {"cmd": "arm"}  {"cmd": "disarm"}
   {"cmd": "set-pose", "x": 0.0, "y": 0.0, "phi": 0.0}                     the odometry frame moves
   {"cmd": "clear-fault"}  {"cmd": "estop"}  {"cmd": "status"}
+  {"cmd": "set-parameter", "controller": {"kp": [25, 25, 25], "upper_bounds": [0.25, 0.25, 0.3]}}
+      new values of [controller] keys (PARAMETERS), checked as the config file is and, for the
+      bounds, against condition (14) for the reference that runs; applied at a tick boundary
 
 Answers: ``{"ok": {...}}`` or ``{"error": "one line"}``. A refused command
 changes nothing. :func:`parse` is what the server runs on a line;
@@ -31,9 +34,13 @@ MAX_LINE = 1 << 20  # bytes of one request: a long path fits, a runaway stream d
 MAX_SPEED = 100.0  # |v| [m/s, rad/s] a velocity command may ask (the bounds clamp it further)
 MAX_COORDINATE = 1e4  # |x|, |y| [m], |phi| [rad] of a goal or a pose
 KINDS = ("velocity", "goal", "path", "trajectory", "stop", "hold", "arm", "disarm", "set-pose", "clear-fault",
-         "estop", "status")
+         "estop", "status", "set-parameter")
 _FIELDS = {"velocity": {"vx", "vy", "wz", "frame"}, "goal": {"x", "y", "phi", "relative"}, "path": {"waypoints"},
-           "trajectory": {"name"}, "set-pose": {"x", "y", "phi"}}
+           "trajectory": {"name"}, "set-pose": {"x", "y", "phi"}, "set-parameter": {"controller"}}
+# [controller] keys a set-parameter may change (per axis x, y, phi); the loop gets the six vectors
+# of APPLIED, in this order, as the command's rows
+PARAMETERS = ("omega_n", "xi", "kp", "kd", "lower_bounds", "upper_bounds", "delta", "lambda")
+APPLIED = ("kp", "kd", "lower_bounds", "upper_bounds", "delta", "lambda")
 _COMMON = {"cmd", "id", "source"}
 
 
@@ -47,7 +54,7 @@ class Command(NamedTuple):
     kind: str
     values: tuple = ()  # velocity: vx, vy, wz; goal, set-pose: x, y, phi; trajectory: its index in NAMES
     flag: bool = False  # velocity: body frame; goal: relative; path: timed
-    waypoints: tuple = ()  # path: (x, y, phi) or (t, x, y, phi) rows
+    waypoints: tuple = ()  # path: (x, y, phi) or (t, x, y, phi) rows; set-parameter: the APPLIED vectors
 
 
 def _number(request: dict, key: str, limit: float, default=None) -> float:
@@ -106,7 +113,28 @@ def parse(line: bytes | str) -> tuple[Command, dict]:
         if name not in TRAJECTORY_NAMES:
             raise CommandError(f"trajectory: name must be one of {', '.join(TRAJECTORY_NAMES)}; got {name!r}")
         return Command(kind, (float(TRAJECTORY_NAMES.index(name)),)), request
+    if kind == "set-parameter":
+        parameters_of(request)
     return Command(kind), request
+
+
+def parameters_of(request: dict) -> dict[str, tuple]:
+    """The [controller] values of a set-parameter request, shape-checked (the server checks the rest)."""
+    values = request.get("controller")
+    if not isinstance(values, dict) or not values:
+        raise CommandError("set-parameter needs controller: an object of [controller] keys, "
+                           f"e.g. {{\"kp\": [25, 25, 25]}} (keys: {', '.join(PARAMETERS)})")
+    out = {}
+    for key, value in values.items():
+        if key not in PARAMETERS:
+            raise CommandError(f"set-parameter: {key!r} is not a [controller] key that can be set "
+                               f"(keys: {', '.join(PARAMETERS)})")
+        if not isinstance(value, list) or len(value) != 3 or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value):
+            raise CommandError(f"set-parameter: {key} must be a list of three finite numbers (x, y, phi), "
+                               f"got {value!r}")
+        out[key] = tuple(float(v) for v in value)
+    return out
 
 
 def answer(result=None, error: str | None = None, request_id=None) -> bytes:
@@ -133,6 +161,8 @@ def unpack(data: bytes) -> Command:
     """The loop's side: struct, no text. Real-time safe for commands without waypoints."""
     kind, flag, a, b, c, count = _HEAD.unpack_from(data)
     name = KINDS[kind]
+    if name == "set-parameter":
+        return Command(name, (), False, tuple(row[1:] for row in _POINT.iter_unpack(data[_HEAD.size:])))
     if name == "path":
         timed = bool(flag)
         rows = tuple(row if timed else row[1:] for row in _POINT.iter_unpack(data[_HEAD.size:]))

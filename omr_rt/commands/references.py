@@ -29,7 +29,7 @@ CHECK_STEP_S = 1e-3
 
 
 class References:
-    def __init__(self, config: Config, trajectory: str | None = None):
+    def __init__(self, config: Config, trajectory: str | None = None, check: bool = True):
         c, d, t = config.controller, config.daemon, config.trajectory
         self.lower = tuple(lo + dl for lo, dl in zip(c.lower_bounds, c.delta))
         self.upper = tuple(hi - dl for hi, dl in zip(c.upper_bounds, c.delta))
@@ -45,9 +45,17 @@ class References:
         self.trajectories = {name: make_trajectory(t, name, c) for name in NAMES}
         # Proposition 2 needs (14) over the whole reference: the configured one is refused now
         # (with the axis and time), also when the daemon only holds: it is what it would be asked to run
-        for name in {t.name, self.start_name} - {"path", "hold"}:
+        for name in ({t.name, self.start_name} - {"path", "hold"}) if check else ():
             check_condition_14(self.trajectories[name], c, t.duration_s, CHECK_STEP_S)
-        self.waypoints = load_waypoints(config) if "path" in (t.name, self.start_name) else None
+        if check or not hasattr(self, "waypoints"):
+            self.waypoints = load_waypoints(config) if "path" in (t.name, self.start_name) else None
+
+    def relimit(self, controller) -> None:
+        """New [controller] values (live tuning): the interval, the limits and the trajectories sized
+        from the bounds follow; (14) was checked by the command server. Not for the real-time path's
+        timed part (the loop calls it after a tick's write)."""
+        config = self.config.replace(controller=controller)
+        self.__init__(config, self.start_name, check=False)
 
     def placement_heading(self, pose) -> float:
         """The heading [rad] a trajectory starting at ``pose`` is turned by."""

@@ -28,7 +28,8 @@ from pathlib import Path
 
 from ..control.trajectories import NAMES as TRAJECTORY_NAMES
 from ..errors import ConfigError
-from .protocol import Command, CommandError, Status, answer, pack, parse, unpack_status
+from .parameters import Tuning, controller_values
+from .protocol import Command, CommandError, Status, answer, pack, parameters_of, parse, unpack_status
 from .references import Placements, References
 
 TO_LOOP, TO_LOG = b"C", b"L"
@@ -114,6 +115,8 @@ def refusal(kind: str, status: Status | None, latching: bool) -> str | None:
         return f"arm: only when disarmed (state {state})"
     if kind == "disarm" and state not in ARMED:
         return f"disarm: not armed (state {state})"
+    if kind == "set-parameter" and state not in ("DISARMED", "FAULT") + ARMED:
+        return f"set-parameter: not while {state}"
     if kind == "clear-fault" and (state != "FAULT" or not latching):
         return ("clear-fault: no latched fault" if state != "FAULT" else
                 "clear-fault: this daemon exits on a FAULT ([daemon] on_fault = \"exit\")")
@@ -127,6 +130,7 @@ class Server:
         self.bounds = (list(c.lower_bounds), list(c.upper_bounds))
         self.latching = config.daemon.on_fault == "latch"
         self.placements = Placements(References(config))
+        self.tuning = Tuning(config)
         self.status: Status | None = None
         self.counts = {"accepted": 0, "refused": 0, "rate_limited": 0}
         self.selector = selectors.DefaultSelector()
@@ -136,7 +140,8 @@ class Server:
         s = self.status
         body = {"state": s.state if s else "STARTING", "source": s.source if s else "none",
                 "target": list(s.target) if s and s.target else None,
-                "lower_bounds": self.bounds[0], "upper_bounds": self.bounds[1], "commands": dict(self.counts)}
+                "lower_bounds": self.bounds[0], "upper_bounds": self.bounds[1], "commands": dict(self.counts),
+                "controller": controller_values(self.tuning.config.controller)}
         if s:
             body.update(pose=list(s.pose), velocity=list(s.velocity), reference_pose=list(s.reference_pose),
                         reference_velocity=list(s.reference_velocity), t=s.t, ticks=s.ticks,
@@ -160,7 +165,12 @@ class Server:
                 raise CommandError(why)
             if command.kind == "trajectory":
                 command = self._placed(command)
+            tuned = None
+            if command.kind == "set-parameter":
+                command, *tuned = self.tuning.command(parameters_of(request), self.status)
             self.link.sendall(TO_LOOP + pack(command))
+            if tuned:
+                self._retuned(*tuned)
             self.counts["accepted"] += 1
             reply = answer({"accepted": command.kind}, request_id=request.get("id"))
         except CommandError as exc:
@@ -168,6 +178,14 @@ class Server:
             reply = answer(error=str(exc), request_id=request.get("id") if isinstance(request, dict) else None)
         self._log(client, request or line.decode(errors="replace")[:200], reply)
         return reply
+
+    def _retuned(self, config, references) -> None:
+        """A set-parameter handed to the loop: the server's view follows it."""
+        self.tuning.config = config
+        c = config.controller
+        self.bounds = (list(c.lower_bounds), list(c.upper_bounds))
+        if references is not None:
+            self.placements = Placements(references)
 
     def _placed(self, command: Command) -> Command:
         """A trajectory command with the heading it will be placed at, once (14) is known to hold there."""

@@ -164,6 +164,25 @@ def check_logging(config: Config) -> None:
         raise ConfigError("[logging] chunk_interval_s must be > 0; rotate_bytes and rotate_s >= 0")
 
 
+def check_live(config: Config) -> None:
+    v = config.live
+    if not 1 <= v.port <= 65535:
+        raise ConfigError(f"[live] port must be in 1..65535, got {v.port}")
+    if not v.host:
+        raise ConfigError("[live] host must not be empty (127.0.0.1: this machine only)")
+    if not 0 < v.rate_hz <= 1000:
+        raise ConfigError(f"[live] rate_hz must be in (0, 1000], got {v.rate_hz}")
+    if bool(v.tls_cert) != bool(v.tls_key):
+        raise ConfigError("[live] give both tls_cert and tls_key, or neither")
+    if v.client_backlog < 1 or v.path_length < 2:
+        raise ConfigError("[live] client_backlog must be >= 1 and path_length >= 2")
+    if v.enabled and not config.logging.enabled:
+        raise ConfigError("[live] enabled needs [logging] enabled = true: the logger feeds the live server")
+    if v.enabled and v.accept_commands and not config.commands.enabled:
+        raise ConfigError("[live] accept_commands needs [commands] enabled = true: it is a client of the command "
+                          "socket")
+
+
 def bus_flows(config: Config) -> list[Flow]:
     """What the configuration puts on the bus: torques at the loop's rate, the boards' cyclic messages."""
     axes = len(config.can.node_ids)
@@ -188,7 +207,7 @@ def check_budget(config: Config) -> None:
 
 
 CHECKS = (check_robot, check_controller, check_trajectory, check_simulation, check_can, check_boards,
-          check_firmware_sim, check_daemon, check_commands, check_logging, check_budget)
+          check_firmware_sim, check_daemon, check_commands, check_logging, check_live, check_budget)
 
 
 def validate(config: Config) -> None:

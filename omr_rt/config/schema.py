@@ -311,6 +311,23 @@ class LoggingConfig:
 
 
 @dataclass(frozen=True)
+class LiveConfig:
+    """The live view (``omr-rt run --live``): a Foxglove WebSocket server (foxglove-sdk) in a process of
+    its own, fed by the logger, never by the loop. Loopback unless ``host`` says otherwise (the
+    protocol has no authentication: TLS through ``tls_cert``/``tls_key``, or an SSH tunnel)."""
+
+    enabled: bool = False
+    host: str = "127.0.0.1"
+    port: int = 8765  # Foxglove's default connection
+    rate_hz: float = 50.0  # /omr/state, /omr/timing and the 3D views at most this often (the log keeps every tick)
+    accept_commands: bool = False  # teleop (/omr/cmd_vel, /omr/goal), the action services, setting parameters
+    tls_cert: str = ""  # PEM files; with both, the server speaks wss:// only
+    tls_key: str = ""
+    client_backlog: int = 1024  # messages queued per client; past it the SDK drops the oldest
+    path_length: int = 500  # poses in each drawn path (at 10 Hz: 50 s)
+
+
+@dataclass(frozen=True)
 class Config:
     robot: RobotConfig = field(default_factory=RobotConfig)
     plant: PlantOverrides = field(default_factory=PlantOverrides)
@@ -323,6 +340,7 @@ class Config:
     daemon: DaemonConfig = field(default_factory=DaemonConfig)
     commands: CommandsConfig = field(default_factory=CommandsConfig)
     logging: LoggingConfig = field(default_factory=LoggingConfig)
+    live: LiveConfig = field(default_factory=LiveConfig)
     source: str = "<defaults>"
     text: str = ""  # the TOML it was loaded from, for the log
     warnings: tuple[str, ...] = ()  # keys read from where they used to be (see loader.MOVED)

@@ -52,6 +52,7 @@ class Motion:
         self.waypoints: list = []
         self.timed = False
         self.path_start = 0.0
+        self.waypoint_due = 0.0  # a timed path's waypoint: reached no earlier than this [s]
 
     # -- sampling ------------------------------------------------------------------------
 
@@ -146,7 +147,8 @@ class Motion:
         point = self.waypoints.pop(0)
         if self.timed:
             t, pose = point[0], tuple(point[1:])
-            minimum = max(0.0, self.path_start + t - self.t)
+            self.waypoint_due = self.path_start + t
+            minimum = max(0.0, self.waypoint_due - self.t)
         else:
             pose, minimum = tuple(point), None
         self.target = pose
@@ -163,6 +165,22 @@ class Motion:
             self.shaper.goal(first.q, self.commands, first.qdot, first.qddot)
         else:
             self.source, self.trajectory_start, self.trajectory_end = "trajectory", self.t, self.t + duration_s
+
+    def relimit(self, commands: ShapingLimits, stopping: ShapingLimits) -> None:
+        """New limits (live tuning of the bounds): a shaped source re-plans its target from the present
+        state within them. (14) holds throughout if the state's velocity lies inside the new interval
+        (the caller checks); an analytic trajectory or its approach must not be running."""
+        self.commands, self.stopping = commands, stopping
+        source = self.source
+        if source == "velocity":
+            self.target = self.shaper.velocity(self.target, commands)
+        elif source == "goal":
+            self.shaper.goal(self.target, commands)
+        elif source == "path":
+            minimum = max(0.0, self.waypoint_due - self.t) if self.timed else None
+            self.shaper.goal(self.target, commands, minimum_duration_s=minimum)
+        elif source == "stop":
+            self.shaper.velocity(ZERO, stopping)
 
     def reframe(self, pose_now: Vec3, pose_wanted: Vec3) -> None:
         """The odometry frame moved so that ``pose_now`` reads ``pose_wanted`` (set-pose): the held

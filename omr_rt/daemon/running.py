@@ -28,6 +28,7 @@ from .hardware import OdriveAxes
 from .loop import Phase
 from ..commands.references import References
 from .safety import SafetyMonitor
+from .tuning import retune
 
 ZERO = (0.0, 0.0, 0.0)
 
@@ -154,6 +155,8 @@ class Running(Phase):
                 references.follow(motion, references.names[int(command.values[0])], command.values[1])
             except TrajectoryError as exc:
                 self.crew.event("warning", "command-refused", str(exc))
+        elif kind == "set-parameter":
+            retune(self.crew, command, motion)
         elif kind == "stop":
             motion.stop()
         elif kind == "hold":
@@ -209,6 +212,8 @@ class Idle(Phase):
                 crew.event("info", "fault-cleared", self.fault)
                 self.fault = None
                 crew.transition("DISARMED", "fault cleared")
+            elif command.kind == "set-parameter":
+                retune(crew, command)
             elif command.kind == "arm" and self.fault is None:
                 self.arm = self.over = True
 

@@ -34,6 +34,7 @@ from ..control.step import ControlStep
 from ..errors import ControlFault, OmrError
 from ..logs.layout import SUMMARY_METADATA, event_record, frames_received, frames_sent, metadata_record, run_metadata
 from ..logs.logger import LogClient, background_cpus
+from ..live.process import LiveProcess
 from ..metrics.runstats import RunStats
 from ..realtime import setup as rt
 from ..realtime.clocks import Every, LockstepClock, RealtimeClock
@@ -84,6 +85,7 @@ class Daemon:
         self.state = "STARTING"
         self.log: LogClient | None = None
         self.link: CommandLink | None = None
+        self.live: LiveProcess | None = None
         self.hw: OdriveAxes | None = None
         self.t0_wall = time.time()
         self.cycle: ArmingCycle | None = None  # the present (or last) armed period
@@ -172,12 +174,18 @@ class Daemon:
         try:
             # fork the logger and the command server before the bus exists (they hold no bus
             # sockets) and before the real-time set-up (they must not inherit SCHED_FIFO or the CPU)
+            if cfg.live.enabled:  # first: the logger forked next takes its end of the socket
+                self.live = LiveProcess(cfg, background_cpus(d.cpu_affinity))
             if cfg.logging.enabled:
                 info = run_metadata(self.kind, self.trajectory_name, self.period, cfg.controller.lower_bounds,
                                     cfg.controller.upper_bounds, mode)
                 lg = cfg.logging
                 self.log = LogClient(lg.folder, self.options.log, cfg.source, cfg.text, lg.chunk_interval_s,
-                                     lg.rotate_bytes, lg.rotate_s, info, loop_cpus=d.cpu_affinity)
+                                     lg.rotate_bytes, lg.rotate_s, info, loop_cpus=d.cpu_affinity,
+                                     tee=self.live.logger_end if self.live else None)
+                if self.live is not None:
+                    self.live.logger_end = None  # the logger's now
+                    self.event("info", "live", f"serving on {cfg.live.host}:{cfg.live.port}")
             if cfg.commands.enabled:
                 self.link = CommandLink(cfg, background_cpus(d.cpu_affinity))
                 self.event("info", "commands", f"listening on {self.link.path}")
@@ -209,6 +217,8 @@ class Daemon:
             if self.log is not None:
                 self.log.add(metadata_record(SUMMARY_METADATA, {"json": json.dumps(summary)}))
                 self.log.close()
+            if self.live is not None:
+                self.live.close()  # it ends once the logger has closed its end
             self.notifier.close()
         return summary
 

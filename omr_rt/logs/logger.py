@@ -29,6 +29,7 @@ from pathlib import Path
 from ..canbus.frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_RTR
 from ..errors import LogError
 from . import layout
+from .tee import LIVE_METADATA, Tee
 from .layout import (COMMAND, COMMANDS_TOPIC, EVENT, EVENTS_TOPIC, FRAMES_RECEIVED, FRAMES_SENT, METADATA, RUN_METADATA,
                      RX_TOPIC, STATE, STATE_TOPIC, TIMING, TIMING_TOPIC, TX_TOPIC, frame_message, state_message)
 from .writer import LogWriter
@@ -114,7 +115,7 @@ def background_cpus(loop_cpus) -> set[int]:
     return (every - set(loop_cpus)) or every
 
 
-def logger_main(sock: socket.socket, files_args: tuple, loop_cpus=()) -> int:
+def logger_main(sock: socket.socket, files_args: tuple, loop_cpus=(), tee: Tee | None = None) -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     # a background job: never compete with the loop, nor run on its CPU while it sleeps
@@ -134,6 +135,8 @@ def logger_main(sock: socket.socket, files_args: tuple, loop_cpus=()) -> int:
             if not data:
                 break
             write_records(files.writer, pickle.loads(data))
+            if tee is not None:  # the live server's copy, after the log's
+                tee.send(data)
             files.maybe_rotate()
     except (OSError, LogError) as exc:
         # e.g. the disk is full: the file keeps its complete chunks; the loop goes on without us
@@ -141,6 +144,9 @@ def logger_main(sock: socket.socket, files_args: tuple, loop_cpus=()) -> int:
               file=sys.stderr)
         return 1
     try:
+        if tee is not None:
+            tee.close()
+            files.writer.add_metadata(LIVE_METADATA, tee.counts())
         files.writer.finish()
     except OSError as exc:
         print(f"omr-rt: logger: cannot finish {files.writer.path}: {exc.strerror}", file=sys.stderr)
@@ -201,7 +207,7 @@ class LogClient(HandOver):
     """Forks the logger process and hands it the loop's records."""
 
     def __init__(self, folder, explicit, config_source, config_text, chunk_interval_s=1.0,
-                 rotate_bytes=0, rotate_s=0.0, run_info=None, loop_cpus=()):
+                 rotate_bytes=0, rotate_s=0.0, run_info=None, loop_cpus=(), tee: socket.socket | None = None):
         parent, child = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         self.first_path = log_path(folder, time.time(), 0, explicit)
         try:
@@ -217,10 +223,12 @@ class LogClient(HandOver):
             parent.close()
             code = 1
             try:
-                code = logger_main(child, args, loop_cpus)
+                code = logger_main(child, args, loop_cpus, Tee(tee) if tee is not None else None)
             finally:
                 os._exit(code)
         child.close()
+        if tee is not None:
+            tee.close()  # the logger's now
         for size in (4 << 20, 1 << 20, 256 << 10):
             try:
                 parent.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, size)
