@@ -101,5 +101,6 @@ class Tuning:
             try:
                 references = References(new)  # the configured trajectories keep (14), as at the start
             except (TrajectoryError, ConfigError) as exc:
-                raise CommandError(f"set-parameter: {exc}") from None
+                raise CommandError(f"set-parameter: the configured trajectory {new.trajectory.name} would break "
+                                   f"it: {exc}") from None
         return Command("set-parameter", (), False, rows_of(new_c)), new, references
