@@ -27,7 +27,7 @@ class FoxgloveClient:
         while True:
             try:
                 self.ws = connect(url, subprotocols=[SUBPROTOCOL], max_queue=max_queue, max_size=None, proxy=None,
-                                  open_timeout=2, legacy=True)
+                                  open_timeout=2, close_timeout=1, legacy=True)
                 break
             except (OSError, TimeoutError):
                 if time.monotonic() > deadline:

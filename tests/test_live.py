@@ -6,6 +6,7 @@ protobuf views are decoded from their advertised descriptors by Google's protobu
 """
 
 import json
+import random
 import socket
 import time
 
@@ -15,7 +16,8 @@ from omr_rt.logs import layout
 from omr_rt.logs.reader import McapLog
 
 from commandrig import CommandedRun
-from daemonrig import finish
+from daemonrig import finish, start_daemon, write_config
+from simhost import ProcessSim
 from foxglove_client import FoxgloveClient, protobuf_decoder
 
 VIEWS = {"/tf": "foxglove.FrameTransforms", "/omr/pose": "foxglove.PoseInFrame",
@@ -206,3 +208,63 @@ def test_teleop_parameters_and_services_with_accept_commands(tmp_path, channel):
     assert max(m["qdot"][0] for m in states) < 0.15 * 1.03
     sources = [m["source"] for _, _, m in McapLog(run.log).messages(topics=[layout.COMMANDS_TOPIC])]
     assert sum(s.startswith("live (pid") for s in sources) >= 25  # the daemon logged what came from Foxglove
+
+
+ROBOT_TIMING = """
+[daemon]
+sched_fifo_priority = 80
+cpu_affinity = [1]
+lock_memory = true
+spin_s = 0.0003
+on_start = "hold"
+"""
+
+
+def test_a_stalled_client_and_a_garbage_client_cost_the_loop_and_the_log_nothing(tmp_path, channel):
+    """The robot's real-time settings (config/robot.toml's, as make bench runs them); a client that
+    subscribes to every channel and never reads, one that sends garbage for 4 s, a TCP peer that
+    never finishes its handshake. The loop keeps its timing and the log holds every tick. The timing
+    bounds are loose (misses <= 0.5 %, compute p99 <= 300 us: 5x and 3x the targets) because other
+    engineers' tests load this 2-core machine; `make bench` (section live) measures the difference the
+    server makes, beside a run without it."""
+    port = free_port()
+    config = write_config(tmp_path, ROBOT_TIMING + live_config(port))
+    log = tmp_path / "stalled.mcap"
+    sim = ProcessSim(channel, config)
+    daemon = start_daemon(channel, config, "--duration", 6, log=log)
+    raw = None
+    try:
+        stalled = FoxgloveClient(f"ws://127.0.0.1:{port}", max_queue=1)
+        assert stalled.pump_until(lambda: len(stalled.channels) >= len(layout.CHANNELS) + len(VIEWS), 10.0)
+        stalled.subscribe([c["topic"] for c in stalled.channels.values()])  # and never reads again
+        raw = socket.create_connection(("127.0.0.1", port))
+        raw.sendall(b"GET / HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\n")  # and never ends the request
+        with FoxgloveClient(f"ws://127.0.0.1:{port}") as garbage:
+            rng = random.Random(5)
+            end = time.monotonic() + 4.0
+            sent = 0
+            while time.monotonic() < end:
+                garbage.ws.send(rng.randbytes(rng.randint(1, 2000)))
+                garbage.ws.send("{not json" + "x" * rng.randint(0, 5000))
+                garbage.send_json({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": 99999}]})
+                garbage.send_json({"op": "advertise", "channels": [{"id": 7, "topic": "/evil", "encoding": "json",
+                                                                    "schemaName": "x"}]})
+                garbage.publish(7, rng.randbytes(100))
+                sent += 5
+                garbage.pump(0.01)
+            assert sent > 1000 and garbage.statuses  # the server answered the garbage, and went on
+        code, summary, err = finish(daemon)
+    finally:
+        if daemon.poll() is None:
+            daemon.kill()
+            daemon.communicate()
+        if raw is not None:
+            raw.close()
+    sim.stop()
+    stalled.close()
+    assert code == 0, err
+    ticks = summary["ticks"]
+    assert summary["log_dropped_batches"] == 0 and summary["frames"]["dropped"] == 0
+    assert sum(1 for _ in McapLog(log).messages(topics=[layout.STATE_TOPIC])) == ticks  # every tick logged
+    assert summary["deadline_misses"] <= 0.005 * ticks, summary
+    assert summary["compute_us"]["p99"] <= 300, summary["compute_us"]
