@@ -23,7 +23,9 @@ def add_subparser(subparsers) -> None:
     p.add_argument("--to-bus", action="store_true", help="send the recorded frames onto a bus")
     p.add_argument("--interface", help="with --to-bus: python-can interface")
     p.add_argument("--channel", help="with --to-bus: python-can channel")
-    p.add_argument("--speed", default="1", metavar="X", help="with --to-bus: X times the recorded speed")
+    p.add_argument("--live", nargs="?", const="", metavar="[HOST:]PORT",
+                   help="serve the log to Foxglove at its recorded speed (default 127.0.0.1:8765)")
+    p.add_argument("--speed", default="1", metavar="X", help="with --to-bus or --live: X times the recorded speed")
     p.add_argument("--direction", choices=("rx", "tx", "both"), default="both", help="with --to-bus")
     p.add_argument("--bitrate", type=int, help="for the bus load (default: the log's config)")
     p.set_defaults(func=run)
@@ -53,8 +55,12 @@ def run(args) -> int:
         raise ConfigError("--config goes with --rerun")
     if args.compare and not args.plot:
         raise ConfigError("--compare goes with --plot")
+    if args.to_bus and args.live is not None:
+        raise ConfigError("--to-bus and --live: give one")
     if args.to_bus:
         return _to_bus(args)
+    if args.live is not None:
+        return _live(args)
     if args.rerun:
         config = load_config(args, args.config) if args.config else None
         result = rerun(args.file, config)
@@ -101,4 +107,27 @@ def _to_bus(args) -> int:
     finally:
         bus.shutdown()
     print(f"sent {result['sent']} frames onto {args.interface}:{args.channel} at {speed:g}x")
+    return 0
+
+
+def _live(args) -> int:
+    import dataclasses
+
+    from ..config.schema import LiveConfig
+    from ..live.address import parse_address, warning
+
+    speed = positive_float(args.speed)
+    host, port = parse_address(args.live)
+    live = dataclasses.replace(LiveConfig(), enabled=True, host=host, port=port)
+    line = warning(host, port, False)
+    if line:
+        print(f"omr-rt: warning: {line}", file=sys.stderr)
+    from ..live.playback import serve_log
+
+    result = serve_log(args.file, live, speed, announce=lambda text: print(f"omr-rt: {text}", file=sys.stderr,
+                                                                          flush=True))
+    if args.json:
+        print_json(result)
+    else:
+        print(f"played {result['published']} messages of {result['file']} ({result['status']})")
     return 0

@@ -70,7 +70,8 @@ class LiveChannels:
             channel.log(data if data is not None else orjson.dumps(message), log_time=log_time_ns)
             self.published += 1
         if topic == STATE_TOPIC:
-            self.views.state(log_time_ns, message if message is not None else orjson.loads(data))
+            if self.views.due(log_time_ns):
+                self.views.state(log_time_ns, message if message is not None else orjson.loads(data))
         elif topic == EVENTS_TOPIC:
             self.views.event(log_time_ns, message if message is not None else orjson.loads(data))
 

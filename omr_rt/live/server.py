@@ -56,11 +56,10 @@ def wanted_records(records, channels: LiveChannels) -> list:
     return out
 
 
-def start_server(live, listener, services_, name: str, playback_time_range=None, extra_capabilities=()):
+def start_server(live, listener, services_, name: str, capabilities_, playback_time_range=None):
     """foxglove-sdk's WebSocket server with the [live] section's address, TLS and backlog."""
     cert, key = read_tls(live.tls_cert, live.tls_key)
-    return foxglove.start_server(name=name, host=live.host, port=live.port,
-                                 capabilities=capabilities(live.accept_commands) + list(extra_capabilities),
+    return foxglove.start_server(name=name, host=live.host, port=live.port, capabilities=capabilities_,
                                  server_listener=listener, supported_encodings=["json"], services=services_,
                                  message_backlog_size=live.client_backlog, tls_cert=cert, tls_key=key,
                                  playback_time_range=playback_time_range)
@@ -88,7 +87,8 @@ def live_main(sock: socket.socket, config, background_cpus) -> int:
     channels = LiveChannels(live.rate_hz, live.path_length)
     stats = log_channel(STATS_TOPIC, STATS_SCHEMA)
     try:
-        server = start_server(live, listener, services(commander, live.accept_commands), "omr-rt")
+        server = start_server(live, listener, services(commander, live.accept_commands), "omr-rt",
+                              capabilities(live.accept_commands))
     except Exception as exc:  # the port is taken, a bad certificate: the daemon runs on without a live view
         print(f"omr-rt: live: cannot serve on {live.host}:{live.port}: {exc}", file=sys.stderr)
         sock.close()

@@ -60,10 +60,12 @@ class Views:
         self.last_ns = -(1 << 62)
         self.last_path_ns = -(1 << 62)
 
+    def due(self, log_time_ns: int) -> bool:
+        """Whether a state message at ``log_time_ns`` makes the views (at most rate_hz a second)."""
+        return log_time_ns - self.last_ns >= self.period_ns
+
     def state(self, log_time_ns: int, message: dict) -> None:
-        """A state message: the poses, at most rate_hz times a second."""
-        if log_time_ns - self.last_ns < self.period_ns:
-            return
+        """A state message that is :meth:`due`: the poses and, every PATH_PERIOD_S, the paths."""
         self.last_ns = log_time_ns
         q, q_d = message["q"], message["q_d"]
         if self.tf.has_sinks():
