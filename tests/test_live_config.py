@@ -65,3 +65,21 @@ def test_replay_live_of_a_file_that_is_not_a_log_is_one_line(cli, tmp_path):
     result = cli("replay", str(tmp_path / "x.mcap"), "--live", "18999")
     assert result.returncode != 0 and result.stderr.strip().startswith("omr-rt: error: ")
     assert "Traceback" not in result.stderr
+
+
+def test_a_host_other_than_loopback_gets_one_warning_line(tmp_path):
+    """192.0.2.1 (TEST-NET-1) is no address of this machine: nothing listens anywhere but the line is
+    said, and the server that cannot bind says so; the daemon fails on the bogus bus as it would."""
+    import subprocess
+    import sys
+
+    from daemonrig import ROOT, write_config
+
+    config = write_config(tmp_path, f'[logging]\nfolder = "{tmp_path}"\n')
+    result = subprocess.run([sys.executable, "-m", "omr_rt.cli.main", "run", "--config", str(config), "--live",
+                             "192.0.2.1:18978", "--interface", "bogus", "--channel", "x"], cwd=ROOT,
+                            capture_output=True, text=True, timeout=60)
+    warnings = [line for line in result.stderr.splitlines() if line.startswith("omr-rt: warning: [live]")]
+    assert len(warnings) == 1 and "no authentication" in warnings[0], result.stderr
+    assert "omr-rt: live: cannot serve on 192.0.2.1:18978" in result.stderr
+    assert result.returncode == 1 and "cannot open CAN bus bogus:x" in result.stdout

@@ -150,3 +150,44 @@ def test_systemd_analyze_verify(tmp_path):
     # verify exits 0 on unknown keys and bad values; it only warns, naming the file
     problems = [line for line in result.stderr.splitlines() if "omr-rt.service" in line]
     assert result.returncode == 0 and not problems, result.stderr
+
+
+LIVE_DROP_IN = ROOT / "systemd" / "omr-rt.service.d" / "live.conf"
+
+
+def address_families(*texts) -> set[str]:
+    """The allowed address families of RestrictAddressFamilies= over a unit and its drop-ins: systemd
+    merges the lists of allow-list assignments (systemd.exec(5)); an empty one resets."""
+    families: set[str] = set()
+    for text in texts:
+        for line in text.split("[Service]", 1)[1].splitlines():
+            if line.startswith("RestrictAddressFamilies="):
+                value = line.split("=", 1)[1].split()
+                assert not any(v.startswith("~") for v in value)  # allow-lists only
+                families = set(value) if not value else families | set(value)
+    return families
+
+
+def test_ip_only_with_the_live_drop_in():
+    """The unit allows no IP socket; the live view's drop-in adds AF_INET and AF_INET6 and nothing else,
+    and keeps IP traffic on loopback (IPAddressDeny=any, IPAddressAllow=localhost)."""
+    unit, drop_in = UNIT.read_text(), LIVE_DROP_IN.read_text()
+    assert address_families(unit) == {"AF_UNIX", "AF_CAN", "AF_NETLINK"}
+    assert address_families(unit, drop_in) == {"AF_UNIX", "AF_CAN", "AF_NETLINK", "AF_INET", "AF_INET6"}
+    settings = unit_settings(drop_in)
+    assert settings["IPAddressDeny"] == "any" and settings["IPAddressAllow"] == "localhost"
+    robot = config_mod.load_file(ROOT / "config" / "robot.toml")
+    assert not robot.live.enabled  # the unit as shipped matches the config as shipped
+    assert "omr-rt.service.d/live.conf" in (ROOT / "README.md").read_text()
+
+
+@pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="systemd-analyze is not installed")
+def test_systemd_analyze_verify_with_the_live_drop_in(tmp_path):
+    exe = Path(sys.executable).with_name("omr-rt")
+    unit = tmp_path / "omr-rt.service"
+    unit.write_text(UNIT.read_text().replace("/opt/omr-rt/.venv/bin/omr-rt", str(exe)))
+    (tmp_path / "omr-rt.service.d").mkdir()
+    (tmp_path / "omr-rt.service.d" / "live.conf").write_text(LIVE_DROP_IN.read_text())
+    result = subprocess.run(["systemd-analyze", "verify", str(unit)], capture_output=True, text=True)
+    problems = [line for line in result.stderr.splitlines() if "omr-rt" in line or "live.conf" in line]
+    assert result.returncode == 0 and not problems, result.stderr

@@ -38,9 +38,9 @@ def log_channel(topic: str, schema: dict) -> Channel:
 
 
 class LiveChannels:
-    def __init__(self, rate_hz: float, path_length: int, decimate: bool = True):
+    def __init__(self, rate_hz: float, path_length: int, decimate: bool = True, lower=(0.0,) * 3, upper=(0.0,) * 3):
         self.channels = {topic: log_channel(topic, schema) for topic, schema in layout.CHANNELS.items()}
-        self.views = Views(rate_hz, path_length)
+        self.views = Views(rate_hz, path_length, lower, upper)
         self.period_ns = int(1e9 / rate_hz) if decimate else 0
         self.last_ns = dict.fromkeys(DECIMATED, -(1 << 62))
         self.published = 0

@@ -47,6 +47,16 @@ def time_range(path: Path) -> tuple[int, int]:
     return min(times), max(times)
 
 
+def run_bounds(path: Path) -> tuple[tuple, tuple]:
+    """The run's bounds from its ``omr_rt.run`` metadata (written before the first message)."""
+    log = McapLog(path)
+    messages = log.messages(decode=False)
+    next(messages, None)
+    messages.close()
+    info = log.run_info
+    return info.lower_bounds, info.upper_bounds
+
+
 def clamp_speed(speed: float) -> float:
     return MAX_SPEED if speed != speed or speed > MAX_SPEED else max(MIN_SPEED, speed)
 
@@ -152,7 +162,8 @@ class PlaybackListener(ServerListener):
 def serve_log(path: str | Path, live, speed: float, announce=print) -> dict:
     """Serve ``path`` on ``live``'s address until SIGINT or SIGTERM; what was played."""
     path = Path(path)
-    channels = LiveChannels(live.rate_hz, live.path_length, decimate=False)
+    lower, upper = run_bounds(path)
+    channels = LiveChannels(live.rate_hz, live.path_length, decimate=False, lower=lower, upper=upper)
     player = Player(path, channels, speed)
     lock = threading.Lock()
     listener = PlaybackListener(player, lock)

@@ -84,7 +84,8 @@ def live_main(sock: socket.socket, config, background_cpus) -> int:
     counts = dict.fromkeys(STATS_SCHEMA["properties"], 0)
     commander = Commander(socket_path(config.commands.socket))
     listener = Listener(commander, live.accept_commands, counts)
-    channels = LiveChannels(live.rate_hz, live.path_length)
+    c = config.controller
+    channels = LiveChannels(live.rate_hz, live.path_length, lower=c.lower_bounds, upper=c.upper_bounds)
     stats = log_channel(STATS_TOPIC, STATS_SCHEMA)
     try:
         server = start_server(live, listener, services(commander, live.accept_commands), "omr-rt",

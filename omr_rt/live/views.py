@@ -5,15 +5,21 @@ From each state message (``/omr/state``: q and q_d [m, m, rad]): the frames
 (q_d) on ``/tf`` (``foxglove.FrameTransforms``, the 3D panel), the two poses
 as ``foxglove.PoseInFrame`` and their recent paths as
 ``foxglove.PosesInFrame`` (a pose every :data:`PATH_PERIOD_S`, the last
-``path_length``). From each event (``/omr/events``): a ``foxglove.Log`` on
-``/omr/log`` (the Log panel). The views are made at most ``rate_hz`` times a
+``path_length``), and the bounds in force on ``/omr/bounds`` (JSON: ``lower``,
+``upper`` [m/s, m/s, rad/s], for the plots of qdot; they follow a
+``parameters`` event's new values). From each event (``/omr/events``): a
+``foxglove.Log`` on ``/omr/log`` (the Log panel). The views are made at most ``rate_hz`` times a
 second: they are for eyes, the log keeps every step.
 """
 
 from __future__ import annotations
 
 import collections
+import json
 import math
+
+import orjson
+from foxglove import Channel
 
 from foxglove.channels import FrameTransformsChannel, LogChannel, PoseInFrameChannel, PosesInFrameChannel
 from foxglove.messages import (FrameTransform, FrameTransforms, Log, LogLevel, Pose, PoseInFrame, PosesInFrame,
@@ -21,7 +27,11 @@ from foxglove.messages import (FrameTransform, FrameTransforms, Log, LogLevel, P
 
 TF_TOPIC, POSE_TOPIC, REFERENCE_POSE_TOPIC = "/tf", "/omr/pose", "/omr/reference_pose"
 PATH_TOPIC, REFERENCE_PATH_TOPIC, LOG_TOPIC = "/omr/path", "/omr/reference_path", "/omr/log"
-VIEW_TOPICS = (TF_TOPIC, POSE_TOPIC, REFERENCE_POSE_TOPIC, PATH_TOPIC, REFERENCE_PATH_TOPIC, LOG_TOPIC)
+BOUNDS_TOPIC = "/omr/bounds"
+VIEW_TOPICS = (TF_TOPIC, POSE_TOPIC, REFERENCE_POSE_TOPIC, PATH_TOPIC, REFERENCE_PATH_TOPIC, LOG_TOPIC, BOUNDS_TOPIC)
+_VEC3 = {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3}
+BOUNDS_SCHEMA = {"title": "omr_rt.Bounds", "description": "The velocity bounds in force [m/s, m/s, rad/s].",
+                 "type": "object", "properties": {"lower": _VEC3, "upper": _VEC3}}
 WORLD, ROBOT, REFERENCE = "odom", "base_link", "reference"
 PATH_PERIOD_S = 0.1
 LEVELS = {"info": LogLevel.Info, "warning": LogLevel.Warning, "fault": LogLevel.Error}
@@ -49,8 +59,10 @@ def transform(log_time_ns: int, child: str, q) -> FrameTransform:
 class Views:
     """The view channels, and what they were last given."""
 
-    def __init__(self, rate_hz: float, path_length: int):
+    def __init__(self, rate_hz: float, path_length: int, lower=(0.0, 0.0, 0.0), upper=(0.0, 0.0, 0.0)):
         self.period_ns = int(1e9 / rate_hz)
+        self.bounds = {"lower": list(lower), "upper": list(upper)}
+        self.bounds_channel = Channel(BOUNDS_TOPIC, schema=BOUNDS_SCHEMA)
         self.tf = FrameTransformsChannel(TF_TOPIC)
         self.pose, self.reference_pose = PoseInFrameChannel(POSE_TOPIC), PoseInFrameChannel(REFERENCE_POSE_TOPIC)
         self.path, self.reference_path = PosesInFrameChannel(PATH_TOPIC), PosesInFrameChannel(REFERENCE_PATH_TOPIC)
@@ -75,6 +87,8 @@ class Views:
             if channel.has_sinks():
                 channel.log(PoseInFrame(timestamp=stamp(log_time_ns), frame_id=WORLD, pose=pose(values)),
                             log_time=log_time_ns)
+        if self.bounds_channel.has_sinks():
+            self.bounds_channel.log(orjson.dumps(self.bounds), log_time=log_time_ns)
         if log_time_ns - self.last_path_ns >= PATH_PERIOD_S * 1e9:
             self.last_path_ns = log_time_ns
             self.trail.append(pose(q))
@@ -85,7 +99,15 @@ class Views:
                                 log_time=log_time_ns)
 
     def event(self, log_time_ns: int, message: dict) -> None:
-        """An event (every one) as a Log line: "event: detail"."""
+        """An event (every one) as a Log line: "event: detail"; new bounds from a parameters event."""
+        if message["event"] == "parameters":
+            try:
+                changed = json.loads(message["detail"])
+                for key, name in (("lower_bounds", "lower"), ("upper_bounds", "upper")):
+                    if key in changed:
+                        self.bounds[name] = list(changed[key]["new"])
+            except (ValueError, KeyError, TypeError):
+                pass  # not ours to judge: the Log line below still shows it
         if self.log.has_sinks():
             text = f"{message['event']}: {message['detail']}" if message.get("detail") else message["event"]
             self.log.log(Log(timestamp=stamp(log_time_ns), level=LEVELS.get(message["level"], LogLevel.Unknown),
