@@ -5,7 +5,7 @@ from __future__ import annotations
 import importlib
 import sys
 
-SECTIONS = ("controller", "simulator", "localcan", "localcan_load", "firmware_sim_cpu", "daemon", "daemon_loaded",
+SECTIONS = ("controller", "simulator", "localcan", "localcan_load", "firmware_sim_cpu", "daemon", "daemon_loaded", "live",
             "replay", "identification")
 
 
