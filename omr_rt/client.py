@@ -101,6 +101,11 @@ class Client:
     def status(self) -> dict:
         return self.request("status")
 
+    def set_parameter(self, **controller) -> dict:
+        """New [controller] values, e.g. ``set_parameter(kp=[30, 30, 30])`` (``lambda_`` for lambda),
+        checked by the daemon as the config file is and against condition (14), applied between ticks."""
+        return self.request("set-parameter", controller={k.rstrip("_"): list(v) for k, v in controller.items()})
+
     def close(self) -> None:
         self._sock.close()
 

@@ -105,3 +105,59 @@ def test_a_shaped_motion_keeps_the_new_interval_after_relimit(source, ticks, shr
     samples = [m.sample(t + k * 0.001) for k in range(1, 6001)]
     assert all(new.contains(s.qdot, 1e-9) for s in samples)
     assert max(abs(a - b) for a, b in zip(samples[0].qdot, before.qdot)) < 0.01  # no jump at the change
+
+
+def test_the_command_server_hands_an_accepted_change_to_the_loop_and_follows_it():
+    """In-process: set-parameter through Server.handle; the loop's end gets the six vectors; status
+    reports the new values; a refusal sends nothing to the loop; not while arming."""
+    import json
+    import socket
+
+    from omr_rt.commands.server import TO_LOOP, Server, _Client
+
+    loop, server_end = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+    loop.setblocking(False)
+    listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    a, b = socket.socketpair()
+    try:
+        srv = Server(listener, server_end, CIRCLE)
+        srv.status = status()
+        client = _Client(a, 1000.0)
+
+        def handle(line: bytes) -> dict:
+            return json.loads(srv.handle(client, line))
+
+        def to_loop() -> list:
+            out = []
+            while True:
+                try:
+                    data = loop.recv(1 << 16)
+                except BlockingIOError:
+                    return out
+                if data[:1] == TO_LOOP:
+                    out.append(unpack(data[1:]))
+
+        assert handle(b'{"cmd": "set-parameter", "controller": {"upper_bounds": [0.15, 0.25, 0.3]}}') == \
+            {"ok": {"accepted": "set-parameter"}}
+        (command,) = to_loop()
+        assert dict(zip(APPLIED, command.waypoints))["upper_bounds"] == (0.15, 0.25, 0.3)
+        answer = handle(b'{"cmd": "status"}')["ok"]
+        assert answer["upper_bounds"] == [0.15, 0.25, 0.3] and answer["controller"]["upper_bounds"] == [0.15, 0.25, 0.3]
+        assert "would break it" in handle(b'{"cmd": "set-parameter", "controller": {"upper_bounds": [0.05, 0.25, 0.3]}}')[
+            "error"]
+        srv.status = status("ARMING")
+        assert handle(b'{"cmd": "set-parameter", "controller": {"kp": [9, 9, 9]}}')["error"] == \
+            "set-parameter: not while ARMING"
+        assert to_loop() == []
+    finally:
+        for s in (loop, server_end, listener, a, b):
+            s.close()
+
+
+def test_send_set_parameter_groups(cli):
+    from omr_rt.cli.send import controller_values
+
+    assert controller_values(["kp", "30", "30", "30", "lambda", "2", "2", "2"]) == {"kp": [30.0] * 3,
+                                                                                   "lambda": [2.0] * 3}
+    result = cli("send", "--socket", "/nonexistent/cmd.sock", "set-parameter", "kp", "30", "30")
+    assert result.returncode == 2 and "set-parameter takes KEY X Y PHI groups" in result.stderr

@@ -43,6 +43,9 @@ def add_subparser(subparsers) -> None:
     f.add_argument("file", metavar="FILE")
     t = commands.add_parser("trajectory", help="run a built-in trajectory, as configured")
     t.add_argument("name", choices=TRAJECTORY_NAMES)
+    k = commands.add_parser("set-parameter", help="new [controller] values, live: KEY X Y PHI ... (kp, kd, "
+                                                  "omega_n, xi, lower_bounds, upper_bounds, delta, lambda)")
+    k.add_argument("values", nargs="+", metavar="KEY X Y PHI")
     for name, text in (("stop", "decelerate to rest and hold"), ("hold", "hold where it is"), ("arm", "arm and hold"),
                        ("disarm", "stop to rest, then disarm"), ("clear-fault", "clear a latched FAULT"),
                        ("estop", "Estop every board: an immediate stop, latched")):
@@ -69,7 +72,22 @@ def request_of(args) -> tuple[str, dict]:
         return kind, {"waypoints": [list(p) for p in points]}
     if kind == "trajectory":
         return kind, {"name": args.name}
+    if kind == "set-parameter":
+        return kind, {"controller": controller_values(args.values)}
     return kind, {}
+
+
+def controller_values(tokens: list[str]) -> dict[str, list[float]]:
+    """KEY X Y PHI [KEY X Y PHI ...] -> {KEY: [X, Y, PHI]}; the daemon checks the keys and values."""
+    if len(tokens) % 4:
+        raise ConfigError("set-parameter takes KEY X Y PHI groups, e.g. set-parameter kp 30 30 30")
+    out = {}
+    for k in range(0, len(tokens), 4):
+        try:
+            out[tokens[k]] = [finite_float(v) for v in tokens[k + 1:k + 4]]
+        except Exception as exc:
+            raise ConfigError(f"set-parameter {tokens[k]}: {exc}") from None
+    return out
 
 
 def run(args) -> int:
