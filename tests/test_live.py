@@ -173,6 +173,13 @@ def test_teleop_parameters_and_services_with_accept_commands(tmp_path, channel):
         assert refused["controller.upper_bounds"] == [0.15, 0.25, 0.3]
         assert any("configured trajectory circle would break" in s["message"] for s in client.statuses)
         assert run.client.status()["upper_bounds"] == [0.15, 0.25, 0.3]
+        # a change made elsewhere reaches a panel that subscribed to the parameter
+        client.send_json({"op": "subscribeParameterUpdates", "parameterNames": ["controller.lambda"]})
+        client.pump(0.2)
+        run.client.set_parameter(lambda_=[2.0, 2.0, 2.0])
+        assert client.pump_until(lambda: any(p.get("id") is None and p["parameters"] == [
+            {"name": "controller.lambda", "type": "float64_array", "value": [2.0, 2.0, 2.0]}]
+            for p in client.parameter_values), 5.0), client.parameter_values[-2:]
         publish_for(client, cmd_vel, twist(1.0), 1.5)
         run.wait_for(lambda s: s["source"] == "hold", 5.0)
 
@@ -206,7 +213,8 @@ def test_teleop_parameters_and_services_with_accept_commands(tmp_path, channel):
     events = [m for _, _, m in McapLog(run.log).messages(topics=[layout.EVENTS_TOPIC])]
     tuned = [json.loads(e["detail"]) for e in events if e["event"] == "parameters"]
     assert tuned == [{"kp": {"old": [25.0] * 3, "new": [30.0] * 3}},
-                     {"upper_bounds": {"old": list(UPPER), "new": [0.15, 0.25, 0.3]}}]
+                     {"upper_bounds": {"old": list(UPPER), "new": [0.15, 0.25, 0.3]}},
+                     {"lambda": {"old": [1.0] * 3, "new": [2.0] * 3}}]
     states = [m for _, _, m in McapLog(run.log).messages(topics=[layout.STATE_TOPIC])]
     assert max(m["qdot_d"][0] for m in states) == pytest.approx(0.15 - 0.0125)  # the new bound, less delta
     assert max(m["qdot"][0] for m in states) < 0.15 * 1.03

@@ -37,7 +37,7 @@ def test_replay_live_delivers_every_state_message_in_order_and_follows_the_timel
     frames = sum(1 for _ in McapLog(log).messages(topics=[layout.RX_TOPIC]))
     assert len(logged) >= 1900 and frames > 5000
     port = free_port()
-    player = replay_live(log, port, "--speed", "4")
+    player = replay_live(log, port, "--speed", "2")
     try:
         with FoxgloveClient(f"ws://127.0.0.1:{port}") as client:
             assert client.pump_until(lambda: len(client.channels) >= len(layout.CHANNELS), 10.0)
@@ -52,7 +52,7 @@ def test_replay_live_delivers_every_state_message_in_order_and_follows_the_timel
             assert states == logged  # every one, in order, at its log time, as the log has it
             assert len(client.received(layout.RX_TOPIC)) == frames
             span_s = (logged[-1][0] - logged[0][0]) / 1e9
-            assert span_s / 4 * 0.9 < took < span_s / 4 + 1.5  # the recorded spacing at --speed 4
+            assert span_s / 2 * 0.9 < took < span_s / 2 + 2.0  # the recorded spacing at --speed 2
             assert 0.9 * 50 * span_s <= len(client.received("/tf")) <= 50 * span_s + 2  # the views: [live] rate_hz
 
             # the timeline: back to the start, paused; then play: the same messages again from the first

@@ -118,7 +118,9 @@ def _live(args) -> int:
 
     speed = positive_float(args.speed)
     host, port = parse_address(args.live)
-    live = dataclasses.replace(LiveConfig(), enabled=True, host=host, port=port)
+    # a playback is not live: a deep queue per client, so that a slow reader loses nothing short of
+    # 65536 messages behind (a few seconds of a 1 kHz log at --speed 1)
+    live = dataclasses.replace(LiveConfig(), enabled=True, host=host, port=port, client_backlog=1 << 16)
     line = warning(host, port, False)
     if line:
         print(f"omr-rt: warning: {line}", file=sys.stderr)

@@ -117,6 +117,8 @@ class Listener(ServerListener):
         self.tokens: dict[int, tuple[float, float]] = {}
         self.told: dict[str, float] = {}
         self.watching: dict[int, set] = {}  # client id -> the channels it subscribed to
+        self.parameter_subscriptions: set[str] = set()
+        self.published_values: dict = {}
 
     def tell(self, text: str, level=StatusLevel.Warning) -> None:
         """A status line to the clients, the same one at most every STATUS_EVERY_S."""
@@ -194,6 +196,23 @@ class Listener(ServerListener):
         except CommandError as exc:
             self.tell(f"omr-rt: parameters: {exc}", StatusLevel.Error)
             return []
+
+    def on_parameters_subscribe(self, param_names: list[str]) -> None:
+        self.parameter_subscriptions.update(param_names)
+
+    def on_parameters_unsubscribe(self, param_names: list[str]) -> None:
+        self.parameter_subscriptions.difference_update(param_names)
+
+    def publish_parameters(self) -> None:
+        """Values changed elsewhere (``omr-rt send set-parameter``, another client) to the panels that
+        subscribed to them; called once a second from the server's main loop."""
+        if not self.parameter_subscriptions or self.server is None:
+            return
+        current = {p.name: p for p in self._current() if p.name in self.parameter_subscriptions}
+        values = {name: p.get_value() for name, p in current.items()}
+        if current and values != self.published_values:
+            self.published_values = values
+            self.server.publish_parameter_values(list(current.values()))
 
     def on_get_parameters(self, client, param_names: list[str], request_id=None) -> list[Parameter]:
         current = self._current()

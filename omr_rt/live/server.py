@@ -116,6 +116,7 @@ def live_main(sock: socket.socket, config, background_cpus) -> int:
                 next_stats = now + 1.0
                 if stats.has_sinks():
                     stats.log(orjson.dumps(counts), log_time=time.time_ns())
+                listener.publish_parameters()
     finally:
         server.stop()
         commander.close()
