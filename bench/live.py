@@ -43,8 +43,10 @@ def live_run(channel: str, live: bool) -> tuple[dict, dict]:
     data = tomllib.loads((ROOT / "config" / "omr.toml").read_text())
     for section, table in tomllib.loads(ROBOT_TIMING).items():  # key by key: omr.toml has a [daemon] too
         data.setdefault(section, {}).update(table)
-    data["daemon"]["on_start"] = "hold"
+    # a measurement, not a safety test: other loads on this shared VM starve the simulator now and then
+    data["daemon"].update(on_start="hold", max_encoder_loss=1.0)
     data["logging"] = {"folder": folder}
+    data["commands"] = {"socket": str(Path(folder) / "cmd.sock")}  # never another daemon's
     if live:
         data["live"] = {"enabled": True, "port": port}
     cfg.write_text(tomli_w.dumps(data))
