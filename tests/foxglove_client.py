@@ -22,11 +22,11 @@ CLIENT_MESSAGE_DATA, CLIENT_SERVICE_CALL, CLIENT_PLAYBACK_CONTROL = 1, 2, 3  # c
 
 
 class FoxgloveClient:
-    def __init__(self, url: str, timeout_s: float = 20.0, max_queue: int | None = 1024):
+    def __init__(self, url: str, timeout_s: float = 20.0, max_queue: int | None = 1024, ssl=None):
         deadline = time.monotonic() + timeout_s
         while True:
             try:
-                self.ws = connect(url, subprotocols=[SUBPROTOCOL], max_queue=max_queue, max_size=None, proxy=None,
+                self.ws = connect(url, subprotocols=[SUBPROTOCOL], max_queue=max_queue, max_size=None, proxy=None, ssl=ssl,
                                   open_timeout=2, close_timeout=1, legacy=True)
                 break
             except (OSError, TimeoutError):

@@ -7,7 +7,10 @@ protobuf views are decoded from their advertised descriptors by Google's protobu
 
 import json
 import random
+import shutil
 import socket
+import ssl
+import subprocess
 import time
 
 import pytest
@@ -304,3 +307,24 @@ def test_a_stalled_client_and_a_garbage_client_cost_the_loop_and_the_log_nothing
         (summary["deadline_misses"], base["deadline_misses"])
     assert summary["compute_us"]["p99"] <= max(300, 2 * base["compute_us"]["p99"]), \
         (summary["compute_us"], base["compute_us"])
+
+
+@pytest.mark.skipif(shutil.which("openssl") is None, reason="openssl is not installed")
+def test_with_tls_the_server_speaks_wss_only(tmp_path, channel):
+    """[live] tls_cert and tls_key (a self-signed certificate for 127.0.0.1, PEM, the key PKCS#8): a
+    client that trusts the certificate gets the channels over wss://; plain ws:// gets nothing."""
+    cert, key = tmp_path / "cert.pem", tmp_path / "key.pem"
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", str(key), "-out", str(cert),
+                    "-days", "1", "-subj", "/CN=127.0.0.1", "-addext", "subjectAltName=IP:127.0.0.1"],
+                   check=True, capture_output=True)
+    port = free_port()
+    with CommandedRun(tmp_path, channel, live_config(port, f'tls_cert = "{cert}"\ntls_key = "{key}"\n')) as run:
+        context = ssl.create_default_context(cafile=str(cert))
+        with FoxgloveClient(f"wss://127.0.0.1:{port}", ssl=context) as client:
+            assert client.pump_until(lambda: len(client.channels) >= len(layout.CHANNELS), 10.0)
+            client.subscribe([layout.STATE_TOPIC])
+            assert client.pump_until(lambda: len(client.received(layout.STATE_TOPIC)) >= 10, 5.0)
+        with pytest.raises(Exception):
+            FoxgloveClient(f"ws://127.0.0.1:{port}", timeout_s=1.0)
+        code, summary, err, _ = run.stop()
+    assert code == 0, err

@@ -18,7 +18,8 @@ import sys
 import time
 import traceback
 
-QUEUE_BYTES = 4 << 20  # about 2 s of batches at 1 kHz; past it the logger drops batches for the view
+QUEUE_BYTES = 4 << 20  # about 3 s of batches at 1 kHz (as net.core.wmem_max allows); past it the logger
+# drops batches for the view
 
 
 class LiveProcess:
