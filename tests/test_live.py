@@ -93,6 +93,12 @@ def test_a_client_gets_the_logs_channels_and_the_logs_messages(tmp_path, channel
     assert any("read-only" in s["message"] for s in client.statuses)
     assert summary["stop"]["kind"] == "controlled" and max(abs(v) for v in summary["max_abs_velocity"]) < 0.3
 
+    whole = McapLog(run.log)
+    for _ in whole.messages(topics=["-"]):
+        pass
+    assert whole.metadata["omr_rt.live"]["dropped_batches"] == "0"  # the logger's copies for the view
+    assert int(whole.metadata["omr_rt.live"]["forwarded_batches"]) > 3000
+
     # every state message the client got is the log's, byte for byte as JSON, at the log's time
     logged = log_messages(run.log, layout.STATE_TOPIC)
     states = client.decoded(layout.STATE_TOPIC)
