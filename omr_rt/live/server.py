@@ -34,6 +34,7 @@ from .address import read_tls
 from .channels import STATS_SCHEMA, STATS_TOPIC, LiveChannels, LiveSink, log_channel
 from .commands import Commander, Listener, capabilities, services
 
+LINGER_S = 0.5  # at the end, before the server stops
 _TOPIC_OF = {STATE: STATE_TOPIC, TIMING: TIMING_TOPIC, FRAMES_RECEIVED: RX_TOPIC, FRAMES_SENT: TX_TOPIC}
 
 
@@ -118,6 +119,7 @@ def live_main(sock: socket.socket, config, background_cpus) -> int:
                     stats.log(orjson.dumps(counts), log_time=time.time_ns())
                 listener.publish_parameters()
     finally:
+        time.sleep(LINGER_S)  # the SDK has no flush: what was just logged (the stop's events) goes out meanwhile
         server.stop()
         commander.close()
         sock.close()
