@@ -1,6 +1,5 @@
 """``omr-rt replay FILE.mcap --live``: a demo log served through the live server, from a real client."""
 
-import json
 import signal
 import subprocess
 import sys

@@ -13,7 +13,6 @@ waits (a seek plays it again) until SIGINT or SIGTERM.
 from __future__ import annotations
 
 import signal
-import sys
 import threading
 import time
 from pathlib import Path
