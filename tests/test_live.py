@@ -242,6 +242,7 @@ on_start = "hold"
 # as make bench: a measurement beside a baseline, not a safety test; this shared VM stalls 50-100 ms
 max_encoder_age_s = 0.5
 heartbeat_timeout_s = 1.0
+max_encoder_loss = 1.0
 
 [firmware_sim]
 watchdog_timeout_s = 0.5
