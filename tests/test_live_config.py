@@ -83,3 +83,18 @@ def test_a_host_other_than_loopback_gets_one_warning_line(tmp_path):
     assert len(warnings) == 1 and "no authentication" in warnings[0], result.stderr
     assert "omr-rt: live: cannot serve on 192.0.2.1:18978" in result.stderr
     assert result.returncode == 1 and "cannot open CAN bus bogus:x" in result.stdout
+
+
+def test_the_daemons_process_never_loads_foxglove_sdk():
+    """The SDK's threads must not exist beside the loop: the daemon's modules import it nowhere (only the
+    forked live server and replay --live do)."""
+    import subprocess
+    import sys
+
+    from daemonrig import ROOT
+
+    code = ("import sys; from omr_rt.cli.main import build_parser; build_parser(); import omr_rt.daemon.service; "
+            "import omr_rt.live.process, omr_rt.live.address; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'foxglove'))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
