@@ -66,7 +66,11 @@ def live_run(channel: str, live: bool) -> tuple[dict, dict]:
     sim.terminate()
     sim.communicate(timeout=30)
     if daemon.returncode != 0:
-        raise SystemExit(f"bench: daemon failed: {err.strip() or out[-400:]}")
+        try:
+            reason = json.loads(out)["exit_reason"]
+        except (ValueError, KeyError):
+            reason = err.strip() or out[-400:]
+        raise SystemExit(f"bench: daemon failed ({'with' if live else 'without'} the live server): {reason}")
     return json.loads(out), received
 
 
