@@ -118,6 +118,15 @@ def frame_message(timestamp: float, arbitration_id: int, data: bytes, is_rtr=Fal
             "is_error": is_error, "dlc": len(data) if dlc is None else dlc, "data": list(data)}
 
 
+def frame_messages(frames, common_stamp: float | None = None):
+    """(log time [ns], frame message) of each of a tick's frame records: received ones
+    (timestamp, id, flags, dlc, data), or sent ones (id, flags, dlc, data) sent at ``common_stamp`` [s]."""
+    for frame in frames:
+        stamp, (ident, flags, dlc, data) = (frame[0], frame[1:]) if common_stamp is None else (common_stamp, frame)
+        yield int(stamp * 1e9), frame_message(stamp, ident, data, bool(flags & FLAG_RTR), bool(flags & FLAG_EXTENDED),
+                                              bool(flags & FLAG_ERROR), dlc)
+
+
 def frame_record(message: dict) -> tuple:
     """A frame message read back as a frame record of :mod:`omr_rt.canbus.frames`."""
     flags = (FLAG_EXTENDED if message["is_extended"] else 0) | (FLAG_RTR if message["is_rtr"] else 0) \

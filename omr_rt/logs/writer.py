@@ -18,11 +18,10 @@ from pathlib import Path
 import orjson
 from mcap.writer import CompressionType, Writer
 
-from ..canbus.frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_RTR
 from ..errors import LogError
 from ..metrics.record import RunRecord
 from . import cdr
-from .layout import CHANNELS, CONFIG_METADATA, FRAME_COUNTS_METADATA, FRAME_TOPICS, STATE_TOPIC, frame_message, \
+from .layout import CHANNELS, CONFIG_METADATA, FRAME_COUNTS_METADATA, FRAME_TOPICS, STATE_TOPIC, frame_messages, \
     state_message
 
 PROFILE = ""  # plain MCAP: no ROS profile (the CDR channels need none to be decoded)
@@ -86,10 +85,8 @@ class LogWriter:
             stamp = frames[0][0] if common_stamp is None else common_stamp
             self.add_encoded(topic, int(stamp * 1e9), cdr.encode_frame_records(frames, common_stamp))
             return
-        for frame in frames:
-            stamp, (ident, flags, dlc, data) = (frame[0], frame[1:]) if common_stamp is None else (common_stamp, frame)
-            self.add(topic, int(stamp * 1e9), frame_message(stamp, ident, data, bool(flags & FLAG_RTR),
-                                                            bool(flags & FLAG_EXTENDED), bool(flags & FLAG_ERROR), dlc))
+        for log_time_ns, message in frame_messages(frames, common_stamp):
+            self.add(topic, log_time_ns, message)
 
     def add_encoded(self, topic: str, log_time_ns: int, data: bytes) -> None:
         channel = self._channels[topic]
