@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import struct
 import threading
+import time
 
 import can
 
@@ -28,11 +29,33 @@ class BusRecorder:
             if msg is not None and not msg.is_remote_frame:
                 self.frames.append((msg.timestamp, msg.arbitration_id, bytes(msg.data)))
 
+    def wait_until_controlling(self, timeout_s: float = 30.0, nodes=(0, 1, 2)) -> float:
+        """Until every node has been put in closed loop and then sent a non-zero torque (the daemon
+        controls: past its start-up and arming); the bus time of that. AssertionError on timeout."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            frames = list(self.frames)
+            started = [_controlled_from(frames, node) for node in nodes]
+            if all(s is not None for s in started):
+                return max(started)
+            time.sleep(0.02)
+        raise AssertionError(f"the daemon did not control the robot within {timeout_s} s")
+
     def stop(self) -> list[tuple[float, int, bytes]]:
         self._done.set()
         self._thread.join(5)
         self.bus.shutdown()
         return self.frames
+
+
+def _controlled_from(frames, node: int) -> float | None:
+    closed = False
+    for stamp, cmd, value in commands(frames, node):
+        if cmd == STATE:
+            closed = value == cs.AxisState.CLOSED_LOOP_CONTROL
+        elif closed and value != 0.0:
+            return stamp
+    return None
 
 
 def commands(frames, node: int):

@@ -33,6 +33,7 @@ def test_a_velocity_of_5_m_s_for_3_s_is_followed_at_the_bound(tmp_path, channel)
         run.wait_for(lambda s: s["state"] == "HOLD" and s["t"] > 4.0, 60.0)  # the deadman ended it
         code, summary, err, _ = run.stop()
         assert code == 0, err
+        assert summary["log_dropped_batches"] == 0  # lockstep waits for the logger: every tick is in the log
         ms = states(run.log)
         moving = [m for m in ms if max(abs(v) for v in m["qdot_d"]) > 1e-6]
         assert max(m["qdot_d"][0] for m in moving) == pytest.approx(0.2375)  # upper - delta, never beyond

@@ -20,8 +20,9 @@ from daemonrig import ROOT, finish, start_daemon, write_config
 from simhost import ProcessSim
 
 
-def run_path(tmp_path, channel, action=None, extra="", args=(), sim_faults=(), cmd=None, wait_s=2.0):
-    """Start the simulator, the recorder and the daemon; ``action(daemon)`` after ``wait_s``;
+def run_path(tmp_path, channel, action=None, extra="", args=(), sim_faults=(), cmd=None, wait_s=1.0):
+    """Start the simulator, the recorder and the daemon; ``action(daemon)`` ``wait_s`` after it
+    began to control (start-up and arming take a second or two);
     returns (exit code, summary, stderr, the recorded frames, the log)."""
     # entered by a shaped approach, as a robot would: a stop then comes to rest at once, not after the
     # paper's initial error is made good (that takes about 3 s, which is [daemon] stop_timeout_s)
@@ -37,6 +38,7 @@ def run_path(tmp_path, channel, action=None, extra="", args=(), sim_faults=(), c
                                        "--config", str(cfg), "--json", "--log", str(log), *map(str, args)],
                                       cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         if action is not None:
+            recorder.wait_until_controlling()
             time.sleep(wait_s)
             assert daemon.poll() is None, daemon.communicate()
             action(daemon)
@@ -125,7 +127,7 @@ def test_a_second_signal_during_the_stop_makes_it_immediate(tmp_path, channel):
 
 def test_sigterm_at_full_speed_decelerates_to_rest_inside_the_bounds(tmp_path, channel):
     code, summary, err, frames, log = run_path(tmp_path, channel, signal_of(signal.SIGTERM),
-                                               args=("--duration", 30), wait_s=4.0)
+                                               args=("--duration", 30), wait_s=3.0)
     assert code == 0 and summary["stop"]["kind"] == "controlled", err
     lower, upper = summary["lower_bounds"], summary["upper_bounds"]
     states = [(t / 1e9, m) for _, t, m in McapLog(log).messages(topics=["/omr/state"])]

@@ -66,16 +66,7 @@ def plot_runs(records, path: str | Path, title: str = "") -> Path:
     ax_path.set_aspect("equal", adjustable="datalim")
     ax_path.grid(True, alpha=0.3)
     ax_path.legend()
-    if title:
-        fig.suptitle(title)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=90)
-    except OSError as exc:
-        raise OmrError(f"cannot write plot {path}: {exc.strerror}") from exc
-    finally:
-        plt.close(fig)
-    return path
+    return _save(fig, path, title, dpi=90)
 
 
 def plot_timing(timing: dict, path: str | Path, title: str = "") -> Path:
@@ -96,11 +87,16 @@ def plot_timing(timing: dict, path: str | Path, title: str = "") -> Path:
         axes[row][1].hist(values, bins=100, range=(0, max(1.0, float(np.percentile(values, 99.9)))))
         axes[row][1].set_xlabel(f"{label}; p50 {np.percentile(values, 50):.0f}, p99 {np.percentile(values, 99):.0f}")
     axes[-1][0].set_xlabel("tick / 1000")
+    return _save(fig, path, title, dpi=80)
+
+
+def _save(fig, path: Path, title: str, dpi: int) -> Path:
+    """Title, write and close a figure; one line (OmrError) if the file cannot be written."""
     if title:
         fig.suptitle(title)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=80)
+        fig.savefig(path, dpi=dpi)
     except OSError as exc:
         raise OmrError(f"cannot write plot {path}: {exc.strerror}") from exc
     finally:

@@ -15,8 +15,8 @@ import os
 import select
 import socket
 import sys
-import time
 
+from ..children import reap
 from ..commands.protocol import Command, Status, pack_status, unpack
 from ..commands.server import TO_LOG, TO_LOOP, open_listener, server_main, socket_path
 
@@ -74,12 +74,4 @@ class CommandLink:
     def close(self, timeout_s: float = 5.0) -> None:
         """End the server (it sees the link close) and reap it."""
         self.sock.close()
-        deadline = time.monotonic() + timeout_s
-        while True:
-            pid, _ = os.waitpid(self.pid, os.WNOHANG)
-            if pid or time.monotonic() > deadline:
-                break
-            time.sleep(0.01)
-        if not pid:
-            os.kill(self.pid, 9)
-            os.waitpid(self.pid, 0)
+        reap(self.pid, timeout_s)

@@ -10,8 +10,6 @@ dicts out.
 
 from __future__ import annotations
 
-import numpy as np
-
 from .identify import Identification
 from .regressor import PARAMETERS
 

@@ -12,11 +12,11 @@ loop's process.
 from __future__ import annotations
 
 import os
-import signal
 import socket
 import sys
-import time
 import traceback
+
+from ..children import reap
 
 QUEUE_BYTES = 4 << 20  # about 3 s of batches at 1 kHz (as net.core.wmem_max allows); past it the logger
 # drops batches for the view
@@ -52,13 +52,4 @@ class LiveProcess:
         if self.logger_end is not None:  # the logger never took it (logging failed to start)
             self.logger_end.close()
             self.logger_end = None
-        deadline = time.monotonic() + timeout_s
-        while True:
-            pid, status = os.waitpid(self.pid, os.WNOHANG)
-            if pid:
-                return os.waitstatus_to_exitcode(status)
-            if time.monotonic() > deadline:
-                os.kill(self.pid, signal.SIGKILL)
-                os.waitpid(self.pid, 0)
-                return -9
-            time.sleep(0.01)
+        return reap(self.pid, timeout_s)

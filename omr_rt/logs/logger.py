@@ -33,6 +33,7 @@ import sys
 import time
 from pathlib import Path
 
+from ..children import reap
 from ..errors import LogError
 from ..realtime.setup import resolve_cpus
 from . import layout, retention
@@ -306,12 +307,4 @@ class LogClient(HandOver):
         deadline = time.monotonic() + timeout_s
         self.drain(timeout_s)
         self.sock.close()
-        while True:
-            pid, status = os.waitpid(self.pid, os.WNOHANG)
-            if pid:
-                return os.waitstatus_to_exitcode(status)
-            if time.monotonic() > deadline:
-                os.kill(self.pid, signal.SIGKILL)
-                os.waitpid(self.pid, 0)
-                return -9
-            time.sleep(0.01)
+        return reap(self.pid, max(0.0, deadline - time.monotonic()))
