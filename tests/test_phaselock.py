@@ -89,3 +89,51 @@ def test_jittery_estimates_fall_back_to_a_fixed_period():
     later = [d for d, _, _ in ticks[1500:]]
     periods = [b - a for a, b in zip(later, later[1:])]
     assert max(abs(p - T) for p in periods) < 1e-9  # the phase is held: a fixed period
+
+
+class LateStream(Stream):
+    """A locked stream whose last estimate comes ``late_s`` after its time in the periods ``late``."""
+
+    def __init__(self, phase_s, late: dict[int, float]):
+        super().__init__(phase_s)
+        self.late = late
+
+    def newest(self):
+        n = math.floor((self.now - self.phase) / self.period)
+        while self.phase + n * self.period + self.late.get(n, 0.0) > self.now:  # not here yet: the one before
+            n -= 1
+        return self.phase + n * self.period + self.late.get(n, 0.0), n
+
+    def fresh(self):
+        return self.newest()[1] != self.seen
+
+
+def test_a_late_estimate_is_waited_for_up_to_max_wait_and_the_wait_is_not_lateness():
+    phase = 10.0003
+    late = {n: 120e-6 for n in range(600, 700, 10)}  # ten estimates 120 us late
+    late.update({n: 400e-6 for n in range(800, 850, 10)})  # five later than the wait allows
+    stream = LateStream(phase, late)
+    stream.now = phase + 0.5e-3  # estimate 0 has come
+    step = 5e-6  # each poll of the spin takes 5 us
+
+    def poll():
+        stream.now += step
+
+    clock = PhaseLockedClock(T, stream.arrival, guard_s=GUARD, monotonic=lambda: stream.now, poll=poll,
+                             sleep=lambda until: setattr(stream, "now", max(stream.now, until)),
+                             fresh=stream.fresh, max_wait_s=200e-6)
+    clock.start()
+    tick, used = 0, {}
+    while tick < 900:
+        clock.wait(tick)
+        newest, n = stream.newest()
+        used[n] = (stream.now - newest, clock.lateness(tick, stream.now))  # the data's age when computing on it
+        stream.now += 40e-6
+        tick, _ = clock.advance(tick, stream.now)
+    assert clock.locked and clock.waits == 15
+    for n in range(600, 700, 10):  # waited for: computed on within a poll of its arrival, no lateness
+        age, lateness = used[n]
+        assert 0 <= age <= step + 1e-9 and abs(lateness) < 1e-9
+    for n in range(800, 850, 10):  # gave up after 200 us: the tick ran on the estimate before
+        assert n not in used or used[n][0] > 100e-6
+        assert used[n - 1][0] == pytest.approx(T + 200e-6 + GUARD, abs=2 * step)

@@ -157,6 +157,8 @@ def check_daemon(config: Config) -> None:
     _one_of("[daemon] tick", d.tick, TICKS)
     if not 0 <= d.phase_guard_s < 0.5 / d.rate_hz:
         raise ConfigError(f"[daemon] phase_guard_s must be >= 0 and below half a period, got {d.phase_guard_s}")
+    if not 0 <= d.phase_wait_s < 0.5 / d.rate_hz:
+        raise ConfigError(f"[daemon] phase_wait_s must be >= 0 and below half a period, got {d.phase_wait_s}")
     if d.send_retries > 10:
         raise ConfigError(f"[daemon] send_retries must be at most 10 (a tick has to end), got {d.send_retries}")
 

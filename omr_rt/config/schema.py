@@ -275,6 +275,7 @@ class DaemonConfig:
     # (falling back to a fixed period while the estimates have no stable phase); "fixed": a fixed period
     tick: str = "phase_locked"
     phase_guard_s: float = 60e-6
+    phase_wait_s: float = 200e-6  # phase_locked: how long past its deadline a tick waits for a late estimate
     freeze_gc: bool = True  # no garbage collection inside the running loop
     status_interval_s: float = 5.0  # systemd STATUS= updates
     # what an armed daemon does (ON_START): "hold" the pose where it armed until told otherwise, or

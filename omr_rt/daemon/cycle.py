@@ -135,7 +135,7 @@ class ArmingCycle:
                              "the boards' estimates have no stable phase: ticking at a fixed period")
 
             return PhaseLockedClock(daemon.period, arrival, guard_s=d.phase_guard_s, spin_s=d.spin_s, poll=hw.read,
-                                    stop=daemon.stop_now, on_lock=said)
+                                    stop=daemon.stop_now, on_lock=said, fresh=fresh.ready, max_wait_s=d.phase_wait_s)
         return RealtimeClock(daemon.period, d.spin_s, poll=hw.read, stop=daemon.stop_now, align=True)
 
     def _safe_stop(self, kind: str, estop: bool, after: str) -> str:
@@ -165,6 +165,10 @@ class _NewEstimates:
     def __init__(self, hw):
         self.hw = hw
         self.seen = hw.encoder_counts()
+
+    def ready(self) -> bool:
+        """As a call, but without taking the new estimates as seen."""
+        return not any(c == s for c, s in zip(self.hw.encoder_counts(), self.seen))
 
     def __call__(self) -> bool:
         counts = self.hw.encoder_counts()

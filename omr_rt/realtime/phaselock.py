@@ -14,6 +14,13 @@ into half a period, moves the phase by ``gain`` of itself per tick, at most
 one period) and a board whose phase jumps (a reboot) is caught again within a
 few dozen ticks. The period is the configured one; only its phase follows.
 
+A board's estimate can still come after its deadline (a sender's jitter has a
+longer tail than three of its spreads). While locked, ``wait`` then waits for it
+(``fresh()``: every node has sent since the last tick), polling, up to
+``max_wait_s`` past the deadline, and the tick computes on it: a torque from
+data at most that old, at the price of a late tick now and then. The wait is not
+wake-up lateness (``lateness`` leaves it out); ``waits`` counts such ticks.
+
 The errors' spread over about a second (``max_jitter_s``) says whether there is
 a phase to lock to: past it the clock holds its phase (a fixed period) and
 ``locked`` is False; it locks again once the stream has settled. Arithmetic
@@ -35,9 +42,13 @@ class PhaseLockedClock(RealtimeClock):
                  gain: float = 0.05, max_step: float = 0.05, max_jitter_s: float | None = None,
                  spin_s: float = 0.0, poll=None, monotonic: Callable[[], float] = time.monotonic,
                  sleep: Callable[[float], None] = sleep_until, stop: Callable[[], bool] = lambda: False,
-                 on_lock: Callable[[bool], None] | None = None):
+                 on_lock: Callable[[bool], None] | None = None, fresh: Callable[[], bool] | None = None,
+                 max_wait_s: float = 0.0):
         super().__init__(period_s, spin_s, poll, monotonic, sleep, stop, align=False)
         self.arrival = arrival
+        self.fresh, self.max_wait_s = fresh, max_wait_s
+        self.waits = 0  # ticks that waited past their deadline for a late estimate
+        self._waited = 0.0  # how long this tick waited [s]
         self.guard_s, self.gain = guard_s, gain
         self.max_step_s = max_step * period_s
         self.max_jitter_s = max_jitter_s if max_jitter_s is not None else 0.2 * period_s
@@ -48,6 +59,29 @@ class PhaseLockedClock(RealtimeClock):
         self._last_error: float | None = None
         self._change_square = 0.0  # mean square of the error's change from one tick to the next [s^2]
         self._weight = min(1.0, period_s)  # per tick: a time constant of one second
+
+    def wait(self, tick: int) -> bool:
+        if not super().wait(tick):
+            return False
+        self._waited = 0.0
+        fresh, poll = self.fresh, self.poll
+        if not self.locked or fresh is None or self.max_wait_s <= 0.0 or fresh():
+            return True
+        monotonic = self.monotonic
+        began = monotonic()
+        limit = began + self.max_wait_s
+        while monotonic() < limit:  # the last estimate is late: for a while, wait for it
+            if poll is not None:
+                poll()
+            if fresh():
+                break
+        self.waits += 1
+        self._waited = monotonic() - began
+        return not self.stop()
+
+    def lateness(self, tick: int, now: float) -> float:
+        """How late the loop woke for the tick [s], less the wait for a late estimate."""
+        return super().lateness(tick, now) - self._waited
 
     def advance(self, tick: int, done: float) -> tuple[int, int]:
         arrival = self.arrival()
