@@ -14,6 +14,8 @@ from omr_rt.errors import ProtocolError
 
 DBC_PATH = Path(__file__).resolve().parent.parent / "config" / "odrive-cansimple.dbc"
 DB = cantools.database.load_file(DBC_PATH)
+# ODrive's own 0.6.10 DBC (node 0), an independent statement of the layouts (tests/fixtures/README.md)
+ODRIVE_DB = cantools.database.load_file(Path(__file__).resolve().parent / "fixtures" / "odrive-cansimple-0.6.10-axis0.dbc")
 
 # (node, message, id, payload hex) -- written out by hand from the protocol notes
 TABLE = [
@@ -27,6 +29,15 @@ TABLE = [
     (1, cs.SetInputTorque(0.25), 0x02E, "0000803e"),
     (2, cs.Reboot(0), 0x056, "00"),
     (0, cs.ClearErrors(0), 0x018, "00"),
+    (1, cs.GetVersion(2, 5, 2, 0, 0, 6, 10, 0), 0x020, "0205020000060a00"),
+    (0, cs.RxSdo(cs.SdoOpcode.READ, 0x0123), 0x004, "00230100"),
+    (2, cs.RxSdo(cs.SdoOpcode.WRITE, 0x0102, bytes.fromhex("cdcccc3d")), 0x044, "01020100cdcccc3d"),
+    (1, cs.TxSdo(0x0123, bytes.fromhex("01000000")), 0x025, "0023010001000000"),
+    (0, cs.GetIq(2.5, -1.0), 0x014, "00002040000080bf"),
+    (1, cs.GetTemperature(40.0, 85.5), 0x035, "000020420000ab42"),
+    (2, cs.BusVoltageCurrent(24.0, 1.5), 0x057, "0000c0410000c03f"),
+    (0, cs.GetTorques(0.5, 0.25), 0x01C, "0000003f0000803e"),
+    (1, cs.GetPowers(-8.0, 3.0), 0x03D, "000000c100004040"),
 ]
 
 
@@ -40,9 +51,10 @@ def test_committed_dbc_is_the_generated_one():
     assert DBC_PATH.read_text() == generate([0, 1, 2])
 
 
-DBC_NAMES = {0x01: "Heartbeat", 0x02: "Estop", 0x03: "Get_Error", 0x07: "Set_Axis_State",
-             0x09: "Get_Encoder_Estimates", 0x0B: "Set_Controller_Mode", 0x0E: "Set_Input_Torque",
-             0x16: "Reboot", 0x18: "Clear_Errors"}
+DBC_NAMES = {0x00: "Get_Version", 0x01: "Heartbeat", 0x02: "Estop", 0x03: "Get_Error", 0x04: "RxSdo",
+             0x05: "TxSdo", 0x07: "Set_Axis_State", 0x09: "Get_Encoder_Estimates", 0x0B: "Set_Controller_Mode",
+             0x0E: "Set_Input_Torque", 0x14: "Get_Iq", 0x15: "Get_Temperature", 0x16: "Reboot",
+             0x17: "Get_Bus_Voltage_Current", 0x18: "Clear_Errors", 0x1C: "Get_Torques", 0x1D: "Get_Powers"}
 
 
 def test_dbc_has_exactly_the_codec_frames():
@@ -113,3 +125,69 @@ def test_units_at_the_boundary():
     assert math.isclose(units.motor_torque(2.0), 0.5)
     assert math.isclose(units.motor_turns(units.wheel_angle(1.234)), 1.234)
     assert struct.unpack("<f", cs.SetInputTorque(units.motor_torque(1.0)).encode())[0] == 0.25
+
+
+# -- against ODrive's published 0.6.10 DBC -------------------------------------------------------
+
+def _layout(signal):
+    return (signal.start, signal.length, signal.byte_order, signal.is_float,
+            signal.is_signed or signal.is_float)  # ODrive's DBC marks its floats unsigned: only is_float counts
+
+
+@pytest.mark.parametrize("cmd", sorted(DBC_NAMES))
+def test_our_dbc_has_odrives_layouts(cmd):
+    """Every signal of every frame we describe is where ODrive's 0.6.10 DBC puts it, with its name, size
+    and type; the lengths agree but for the two we send shorter (Set_Axis_State, and Set_Input_Torque
+    with torque_frame_bytes = 4: ODrive's DBC says 8, which firmware accepts both is the user's to confirm)."""
+    ours = DB.get_message_by_frame_id(cmd)
+    theirs = ODRIVE_DB.get_message_by_frame_id(cmd)
+    assert theirs.name == ours.name == f"Axis0_{DBC_NAMES[cmd]}"
+    assert {s.name: _layout(s) for s in ours.signals} == {s.name: _layout(s) for s in theirs.signals}
+    if cmd in (cs.SetAxisState.CMD, cs.SetInputTorque.CMD):
+        assert (ours.length, theirs.length) == (4, 8)
+    else:
+        assert ours.length == theirs.length
+
+
+@pytest.mark.parametrize("node, message, frame_id, payload", TABLE)
+def test_odrives_dbc_decodes_what_the_codec_encodes(node, message, frame_id, payload):
+    """Node 0's frames through ODrive's DBC: the values (and, where the DBC knows the type, the
+    floats) come back as the codec wrote them."""
+    frame_id, data = cs.encode(0, message)
+    theirs = ODRIVE_DB.get_message_by_frame_id(frame_id)
+    decoded = theirs.decode(data.ljust(theirs.length, b"\0"), decode_choices=False, allow_truncated=True)
+    assert theirs.encode(decoded, strict=False)[: len(data)] == data
+
+
+def test_the_telemetry_values_by_odrives_signal_names():
+    cases = [(cs.GetIq(2.5, -1.0), {"Iq_Setpoint": 2.5, "Iq_Measured": -1.0}),
+             (cs.GetTemperature(40.0, 85.5), {"FET_Temperature": 40.0, "Motor_Temperature": 85.5}),
+             (cs.BusVoltageCurrent(24.0, 1.5), {"Bus_Voltage": 24.0, "Bus_Current": 1.5}),
+             (cs.GetTorques(0.5, 0.25), {"Torque_Target": 0.5, "Torque_Estimate": 0.25}),
+             (cs.GetPowers(-8.0, 3.0), {"Electrical_Power": -8.0, "Mechanical_Power": 3.0}),
+             (cs.GetVersion(2, 5, 2, 0, 0, 6, 10, 1), {"Protocol_Version": 2, "Hw_Version_Major": 5,
+                                                       "Fw_Version_Minor": 6, "Fw_Version_Revision": 10,
+                                                       "Fw_Version_Unreleased": 1}),
+             (cs.RxSdo(cs.SdoOpcode.WRITE, 0x0102, bytes.fromhex("01000000")),
+              {"Opcode": 1, "Endpoint_ID": 0x0102, "Value": 1}),
+             (cs.ErrorStatus(cs.AxisError.WATCHDOG_TIMER_EXPIRED, cs.AxisError.DC_BUS_UNDER_VOLTAGE),
+              {"Active_Errors": 0x01000000, "Disarm_Reason": 0x200})]
+    for message, expected in cases:
+        frame_id, data = cs.encode(0, message)
+        decoded = ODRIVE_DB.decode_message(frame_id, data, decode_choices=False)
+        assert {k: decoded[k] for k in expected} == expected, message
+
+
+def test_error_names_are_odrives():
+    """Our names for the error bits and axis states are the VAL_ tables of ODrive's DBC."""
+    from omr_rt.canbus.odrive_enums import AXIS_STATE_NAMES, ERROR_BITS, describe_error, error_names
+
+    heartbeat = ODRIVE_DB.get_message_by_frame_id(cs.Heartbeat.CMD)
+    theirs = {int(v): str(n) for v, n in heartbeat.get_signal_by_name("Axis_Error").choices.items()}
+    assert ERROR_BITS == {v: n for v, n in theirs.items() if v}
+    states = {int(v): str(n) for v, n in heartbeat.get_signal_by_name("Axis_State").choices.items()}
+    assert all(states[v] == n for v, n in AXIS_STATE_NAMES.items())
+    assert error_names(0) == "NONE"
+    assert error_names(0x01000200) == "DC_BUS_UNDER_VOLTAGE|WATCHDOG_TIMER_EXPIRED"
+    assert describe_error(0x200) == "DC_BUS_UNDER_VOLTAGE (0x00000200)"
+    assert error_names(0x80000000) == "0x80000000"

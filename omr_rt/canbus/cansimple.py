@@ -22,41 +22,12 @@ from typing import ClassVar
 
 from ..errors import ProtocolError
 
-# -- numbers of the protocol ---------------------------------------------------
-
-
-class AxisState:
-    UNDEFINED = 0
-    IDLE = 1
-    FULL_CALIBRATION_SEQUENCE = 3
-    CLOSED_LOOP_CONTROL = 8
-
-
-class ControlMode:
-    VOLTAGE = 0
-    TORQUE_CONTROL = 1
-    VELOCITY = 2
-    POSITION = 3
-
-
-class InputMode:
-    INACTIVE = 0
-    PASSTHROUGH = 1
-    VEL_RAMP = 2
-    TORQUE_RAMP = 6
-
-
-class ProcedureResult:
-    SUCCESS = 0
-    BUSY = 1
-    CANCELLED = 2
-    DISARMED = 3
-
-
-class AxisError:
-    DC_BUS_UNDER_VOLTAGE = 0x200
-    WATCHDOG_TIMER_EXPIRED = 0x01000000
-    ESTOP_REQUESTED = 0x02000000
+# the board telemetry, version and endpoint access (board_messages) and the enums with their names
+# (odrive_enums) are re-exported here, where callers look for every message and number
+from .board_messages import (BusVoltageCurrent, GetIq, GetPowers, GetTemperature, GetTorques,  # noqa: F401
+                             GetVersion, RxSdo, TxSdo)
+from .odrive_enums import (AxisError, AxisState, ControlMode, InputMode, ProcedureResult,  # noqa: F401
+                           RebootAction, SdoOpcode)
 
 
 def arbitration_id(node_id: int, cmd_id: int) -> int:
@@ -232,8 +203,11 @@ class ClearErrors:
         return cls(_U8.unpack_from(data)[0] if data else 0)
 
 
-MESSAGES = {cls.CMD: cls for cls in (Heartbeat, Estop, ErrorStatus, SetAxisState, EncoderEstimates,
-                                     SetControllerMode, SetInputTorque, Reboot, ClearErrors)}
+MESSAGES = {cls.CMD: cls for cls in (GetVersion, Heartbeat, Estop, ErrorStatus, RxSdo, TxSdo, SetAxisState,
+                                     EncoderEstimates, SetControllerMode, SetInputTorque, GetIq, GetTemperature,
+                                     Reboot, BusVoltageCurrent, ClearErrors, GetTorques, GetPowers)}
+# what the boards tell beyond heartbeats and estimates (cyclic or RTR), by command id
+TELEMETRY = (ErrorStatus, GetIq, GetTemperature, BusVoltageCurrent, GetTorques, GetPowers)
 MIN_PAYLOAD = {cmd: (0 if cls is ClearErrors else cls.SIZE) for cmd, cls in MESSAGES.items()}
 
 
