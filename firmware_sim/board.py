@@ -18,6 +18,14 @@ Behaviour, after ODrive 0.6.x:
 - Bad input is counted and ignored: unknown commands, frames for other nodes,
   short payloads, NaN or infinite torques (rejected, do not feed the
   watchdog), error frames.
+- Settings are endpoints (:mod:`firmware_sim.settings`): RxSdo reads answer
+  with TxSdo, writes change them (0.6.10 sends no confirmation); the watchdog
+  and the cyclic messages follow them. Reboot(save_configuration) keeps them
+  over the reboot, a plain reboot returns to the saved ones.
+- Get_* requests are RTR frames or data frames with no payload (as ODrive's
+  own examples send Get_Version); Get_Version answers with the board's
+  versions, telemetry requests with ``(node, cmd)`` for the process to fill in
+  from its physics.
 """
 
 from __future__ import annotations
@@ -25,8 +33,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from omr_rt.boards.endpoints import Endpoint
 from omr_rt.canbus import cansimple as cs
 from omr_rt.errors import ProtocolError
+
+from . import settings as sim_settings
+
+TELEMETRY_CMDS = {cls.CMD for cls in cs.TELEMETRY} - {cs.ErrorStatus.CMD}  # filled in by the process
 
 
 @dataclass
@@ -42,6 +55,21 @@ class Axis:
     input_mode: int = cs.InputMode.PASSTHROUGH
     torque_setpoint_nm: float = 0.0
     last_feed_s: float = 0.0
+    settings: dict | None = None  # endpoint path -> value (None: the watchdog's two only)
+    saved: dict | None = None  # what a reboot returns to
+    version: cs.GetVersion = cs.GetVersion(2, 5, 2, 0, 0, 6, 10, 0)
+
+    def __post_init__(self) -> None:
+        if self.settings is None:
+            self.settings = {"axis0.config.enable_watchdog": self.watchdog_timeout_s > 0,
+                             "axis0.config.watchdog_timeout": self.watchdog_timeout_s}
+        if self.saved is None:
+            self.saved = dict(self.settings)
+
+    def rate_ms(self, cmd: int) -> int:
+        """The period of cyclic message ``cmd`` [ms] as set; 0: not sent; None: not a setting here."""
+        value = self.settings.get(sim_settings.RATE_SETTINGS.get(cmd, ""))
+        return None if value is None else int(value)
 
     @property
     def armed(self) -> bool:
@@ -80,7 +108,9 @@ class Axis:
 
     def watchdog(self, now: float) -> bool:
         """True when the watchdog fired just now."""
-        if self.armed and self.watchdog_timeout_s > 0 and now - self.last_feed_s > self.watchdog_timeout_s:
+        timeout = self.settings["axis0.config.watchdog_timeout"]
+        if self.armed and self.settings["axis0.config.enable_watchdog"] and timeout > 0 and \
+                now - self.last_feed_s > timeout:
             self.disarm(cs.AxisError.WATCHDOG_TIMER_EXPIRED)
             return True
         return False
@@ -110,6 +140,7 @@ class Boards:
     counters: Counters = field(default_factory=Counters)
     state_changed: set = field(default_factory=set)  # nodes whose heartbeat changed since asked
     torque_seen: set = field(default_factory=set)  # nodes that sent Set_Input_Torque since asked
+    sdo_writes: int = 0
 
     @classmethod
     def create(cls, node_ids, torque_limit_nm: float, watchdog_timeout_s: float) -> "Boards":
@@ -117,6 +148,15 @@ class Boards:
 
     def motor_torques(self) -> tuple[float, ...]:
         return tuple(axis.applied_torque() for axis in self.axes.values())
+
+    def reboot(self, node: int) -> Axis:
+        """Power cycled: a fresh axis with the saved settings."""
+        old = self.axes[node]
+        fresh = Axis(node, old.torque_limit_nm, old.watchdog_timeout_s, settings=dict(old.saved),
+                     saved=old.saved, version=old.version)
+        self.axes[node] = fresh
+        self.state_changed.add(node)
+        return fresh
 
     def handle(self, arbitration_id: int, data: bytes, is_rtr: bool, is_error: bool, now: float):
         """Apply one received frame; returns [(node, message)] to send back."""
@@ -129,7 +169,7 @@ class Boards:
         if axis is None or arbitration_id > 0x7FF:
             self.counters.other_nodes += 1
             return []
-        if is_rtr:
+        if is_rtr or (not data and cmd in REQUESTS):
             return self._answer_request(axis, cmd)
         try:
             _, message = cs.decode(arbitration_id, data)
@@ -145,7 +185,27 @@ class Boards:
             return [(axis.node_id, cs.ErrorStatus(axis.errors, axis.disarm_reason))]
         if cmd == cs.EncoderEstimates.CMD:
             return [(axis.node_id, "encoder")]  # the process fills in the plant's estimate
+        if cmd == cs.GetVersion.CMD:
+            return [(axis.node_id, axis.version)]
+        if cmd in TELEMETRY_CMDS:
+            return [(axis.node_id, cmd)]  # the process fills in its physics' values
         self.counters.invalid += 1
+        return []
+
+    def _sdo(self, axis: Axis, message: cs.RxSdo):
+        path = _PATHS.get(message.endpoint_id)
+        if path is None:
+            self.counters.invalid += 1
+            return []
+        endpoint = _ENDPOINTS[path]
+        if message.opcode == cs.SdoOpcode.READ:
+            value = axis.settings.get(path, 0)
+            return [(axis.node_id, cs.TxSdo(endpoint.id, endpoint.pack(value)))]
+        if message.opcode == cs.SdoOpcode.WRITE and path in sim_settings.WRITABLE and len(message.value) >= 1:
+            axis.settings[path] = sim_settings.coerce(path, endpoint.unpack(message.value.ljust(4, b"\0")))
+            self.sdo_writes += 1
+        else:
+            self.counters.invalid += 1
         return []
 
     def _apply(self, axis: Axis, message, now: float):
@@ -173,9 +233,11 @@ class Boards:
             self.counters.estops += 1
             self.state_changed.add(axis.node_id)
         elif isinstance(message, cs.Reboot):
-            fresh = Axis(axis.node_id, axis.torque_limit_nm, axis.watchdog_timeout_s)
-            self.axes[axis.node_id] = fresh
-            self.state_changed.add(axis.node_id)
+            if message.action == cs.RebootAction.SAVE_CONFIGURATION:
+                axis.saved = dict(axis.settings)
+            self.reboot(axis.node_id)
+        elif isinstance(message, cs.RxSdo):
+            return self._sdo(axis, message)
         else:
             self.counters.invalid += 1  # a board -> host message sent to the board
         return []
@@ -186,3 +248,8 @@ class Boards:
         self.counters.watchdog_trips += len(fired)
         self.state_changed.update(fired)
         return fired
+
+
+REQUESTS = TELEMETRY_CMDS | {cs.GetVersion.CMD, cs.ErrorStatus.CMD, cs.Heartbeat.CMD, cs.EncoderEstimates.CMD}
+_ENDPOINTS = {path: Endpoint(path, sim_settings.IDS[path], kind) for path, kind, _ in sim_settings.ENDPOINTS}
+_PATHS = {endpoint.id: path for path, endpoint in _ENDPOINTS.items()}

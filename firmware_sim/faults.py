@@ -11,7 +11,19 @@ s; default: to the end), ``node`` (a node id; default: every node). Kinds:
   axis-error  the node reports ``code`` (default 0x200, DC_BUS_UNDER_VOLTAGE) and disarms
   babble      a flood of random ids and payloads: ``rate`` (frames/s, default 1000), ``seed``
   spoof       a second source of the node's encoder frames (``node`` required), reporting
-              a position ``offset`` rev away (default 0.3) at the same rate
+              a position ``offset`` rev away (default 0.3) at the same rate; it answers requests too
+  undervoltage  the supply sags at ``rate`` V/s (default 1) down to ``to`` V (default 0)
+  overtemp    the motor heats ``rate`` deg C/s faster (default 5)
+  torque-limit  a weak motor: it delivers at most ``limit`` N m (default 0.1) whatever it is asked
+
+Misconfigurations, a board's saved settings at boot (``at`` and ``for`` do not apply;
+a setup that writes and saves the settings cures them):
+
+  encoder-off   encoder_msg_rate_ms = 0 (no cyclic estimates)
+  encoder-slow  encoder_msg_rate_ms = ``ms`` (default 10, ODrive's default)
+  watchdog-off  enable_watchdog = false
+  vel-limiter   enable_torque_mode_vel_limit = true (ODrive's default)
+  old-firmware  Get_Version reports ``version`` (default 0.5.6)
 
 Pure: the injector decides, :mod:`firmware_sim.process` sends.
 """
@@ -25,7 +37,9 @@ from dataclasses import dataclass, field
 
 from omr_rt.errors import ConfigError
 
-KINDS = ("drop", "delay", "corrupt", "stall", "reboot", "axis-error", "babble", "spoof")
+MISCONFIGURATIONS = ("encoder-off", "encoder-slow", "watchdog-off", "vel-limiter", "old-firmware")
+KINDS = ("drop", "delay", "corrupt", "stall", "reboot", "axis-error", "babble", "spoof", "undervoltage", "overtemp",
+         "torque-limit") + MISCONFIGURATIONS
 _KEYS = {
     "drop": {"rate", "seed"},
     "delay": {"ms", "jitter", "seed"},
@@ -35,6 +49,14 @@ _KEYS = {
     "axis-error": {"code"},
     "babble": {"rate", "seed"},
     "spoof": {"offset"},
+    "undervoltage": {"rate", "to"},
+    "overtemp": {"rate"},
+    "torque-limit": {"limit"},
+    "encoder-off": set(),
+    "encoder-slow": {"ms"},
+    "watchdog-off": set(),
+    "vel-limiter": set(),
+    "old-firmware": {"version"},
 }
 COMMON = {"at", "for", "node"}
 CORRUPT_MODES = ("nan", "inf", "length", "flip")
@@ -88,6 +110,12 @@ def parse_fault(spec: str) -> Fault:
         if key not in COMMON | _KEYS[kind]:
             known = ", ".join(sorted(COMMON | _KEYS[kind]))
             raise ConfigError(f"fault {spec!r}: unknown key {key!r} for {kind} (known: {known})")
+        if key == "version":
+            parts = text.split(".")
+            if len(parts) != 3 or not all(p.isdigit() and int(p) < 256 for p in parts):
+                raise ConfigError(f"fault {spec!r}: version must be a.b.c, got {text!r}")
+            fault.params["version"] = tuple(int(p) for p in parts)
+            continue
         if key == "mode":
             if text not in CORRUPT_MODES:
                 raise ConfigError(f"fault {spec!r}: mode must be one of {', '.join(CORRUPT_MODES)}")
@@ -104,7 +132,7 @@ def parse_fault(spec: str) -> Fault:
             seed = int(value)
         else:
             fault.params[key] = value
-    for key in ("rate", "ms", "jitter", "for", "at"):
+    for key in ("rate", "ms", "jitter", "for", "at", "to", "limit"):
         value = fault.duration if key == "for" else fault.at if key == "at" else fault.params.get(key)
         if value is not None and value < 0:
             raise ConfigError(f"fault {spec!r}: {key} must be >= 0")
@@ -197,3 +225,51 @@ class FaultInjector:
                if f.kind == "spoof" and f.node == node and f.active(now)]
         self.counts["spoof"] += len(out)
         return out
+
+    # -- the physics' faults (firmware_sim.electrics) -----------------------------------------------
+
+    def _active(self, kind: str, node, now: float):
+        return [f for f in self.faults if f.kind == kind and f.active(now) and (node is None or f.applies(node))]
+
+    def supply_voltage(self, nominal_v: float, now: float) -> float:
+        """The supply after undervoltage faults: falling at their rate from their start [V]."""
+        volts = nominal_v
+        for f in self._active("undervoltage", None, now):
+            volts = max(f.params.get("to", 0.0), volts - f.params.get("rate", 1.0) * (now - f.at))
+        return volts
+
+    def extra_heating(self, node: int, now: float) -> float:
+        """deg C/s an overtemp fault adds to the node's motor."""
+        return sum(f.params.get("rate", 5.0) for f in self._active("overtemp", node, now))
+
+    def torque_limit(self, node: int, now: float) -> float | None:
+        """What a weak motor (torque-limit) delivers at most [N m], or None."""
+        limits = [f.params.get("limit", 0.1) for f in self._active("torque-limit", node, now)]
+        return min(limits) if limits else None
+
+    def duplicated(self, node: int, now: float) -> bool:
+        """A second board answers with this node's id (spoof)."""
+        return any(f.kind == "spoof" and f.node == node and f.active(now) for f in self.faults)
+
+    def misconfigure(self, boards) -> None:
+        """The misconfigurations: the boards' saved settings (and versions) at boot."""
+        changes = {"encoder-off": ("axis0.config.can.encoder_msg_rate_ms", lambda f: 0),
+                   "encoder-slow": ("axis0.config.can.encoder_msg_rate_ms", lambda f: int(f.params.get("ms", 10))),
+                   "watchdog-off": ("axis0.config.enable_watchdog", lambda f: False),
+                   "vel-limiter": ("axis0.controller.config.enable_torque_mode_vel_limit", lambda f: True)}
+        for f in self.faults:
+            if f.kind not in MISCONFIGURATIONS:
+                continue
+            for node, axis in boards.axes.items():
+                if not f.applies(node):
+                    continue
+                if f.kind == "old-firmware":
+                    major, minor, revision = f.params.get("version", (0, 5, 6))
+                    v = axis.version
+                    axis.version = type(v)(v.protocol_version, v.hw_major, v.hw_minor, v.hw_variant,
+                                           major, minor, revision, 0)
+                else:
+                    path, value = changes[f.kind]
+                    axis.settings[path] = value(f)
+                    axis.saved = dict(axis.settings)
+                self.counts[f.kind] += 1

@@ -30,9 +30,12 @@ from omr_rt.control.model import RobotModel
 from omr_rt.realtime.clocks import LockstepClock, RealtimeClock
 from omr_rt.realtime.setup import set_timer_slack
 
-from .board import Axis, Boards
+from . import cyclic
+from .board import Boards
+from .electrics import Electrics
 from .faults import FaultInjector
-from .plant import Plant
+from .plant import Plant, plant_units
+from .settings import initial_settings
 
 FIRMWARE_TICK_S = 0.001
 
@@ -47,8 +50,17 @@ class Simulator:
         sim = config.firmware_sim
         self.node_ids = tuple(config.can.node_ids)
         self.boards = Boards.create(self.node_ids, sim.torque_limit_nm, sim.watchdog_timeout_s)
-        units = cs.WheelUnits(config.can.gear_ratio)
-        self.plant = Plant(RobotModel.from_config(config.plant_robot()), units, sim,
+        # the boards' settings, versions and wiring ([firmware_sim] wheel_nodes, motor_directions), the
+        # misconfigurations among the faults, and the physics of what they measure (firmware_sim.electrics)
+        version = cs.GetVersion(2, *map(int, sim.hardware_version.split(".")), *map(int, sim.firmware_version.split(".")))
+        for node, axis in self.boards.axes.items():
+            axis.settings, axis.version = initial_settings(config, node), version
+            axis.saved = dict(axis.settings)
+        self.injector.misconfigure(self.boards)
+        self.wheel_of = {node: wheel for wheel, node in enumerate(sim.wheel_nodes or self.node_ids)}
+        self.electrics = Electrics(sim.power, self.node_ids, self.wheel_of, self.injector)
+        self.plant = Plant(RobotModel.from_config(config.plant_robot()),
+                           plant_units(config.can.gear_ratio, sim.motor_directions), sim,
                            config.simulation.initial_pose, config.simulation.initial_velocity)
         self.send_errors = 0
         self.stopping = False
@@ -85,8 +97,13 @@ class Simulator:
     def send(self, node: int, message) -> None:
         if self.injector.silent(node, self.now):
             return  # stalled or rebooting: the node sends nothing
+        if isinstance(message, int):  # a telemetry message: what the board measures now
+            axis = self.boards.axes[node]
+            message = cs.ErrorStatus(axis.errors, axis.disarm_reason) if message == cs.ErrorStatus.CMD else \
+                "encoder" if message == cs.EncoderEstimates.CMD else \
+                axis.heartbeat() if message == cs.Heartbeat.CMD else self.electrics.report(node, message)
         if message == "encoder":
-            pos, vel = self.plant.encoder_estimate(self.node_ids.index(node))
+            pos, vel = self.plant.encoder_estimate(self.wheel_of[node])
             frame_id, data = cs.encode(node, cs.EncoderEstimates(pos, vel))
             for offset in self.injector.spoofs(node, self.now):  # a second board with this node id
                 self.send_raw(frame_id, cs.EncoderEstimates(pos + offset, vel).encode())
@@ -110,8 +127,7 @@ class Simulator:
                 if kind == "axis-error":
                     self.boards.axes[n].disarm(code)
                 else:  # reboot: power lost; the silence is injector.silent()
-                    self.boards.axes[n] = Axis(n, self.boards.axes[n].torque_limit_nm,
-                                               self.boards.axes[n].watchdog_timeout_s)
+                    self.boards.reboot(n)
                 self.boards.state_changed.add(n)
         for node in injector.reboot_ends(now):
             self.send_heartbeats(self.node_ids if node is None else (node,))  # booted: IDLE
@@ -125,6 +141,8 @@ class Simulator:
         for node, answer in self.boards.handle(msg.arbitration_id | (0x800 if msg.is_extended_id else 0),
                                                bytes(msg.data), msg.is_remote_frame, msg.is_error_frame, now):
             self.send(node, answer)
+            if answer != "encoder" and self.injector.duplicated(node, now):
+                self.send(node, answer)  # a second board with this node id answers too
 
     def send_heartbeats(self, nodes) -> None:
         for node in nodes:
@@ -194,17 +212,19 @@ class Simulator:
                  report_at_once: bool) -> None:
         """The plant from tick ``start`` to ``end``, then what is due at ``end``, sent in one batch."""
         elapsed = end - start
-        if elapsed > 0:
-            self.plant.advance(self.boards.motor_torques(), elapsed * step)
+        if elapsed > 0:  # the plant with the torques the motors deliver, and what the boards measure
+            self.electrics.step(self.boards, self.plant, elapsed * step, end * step)
         self.now = now = end * step
         self.apply_faults(now, max(elapsed, 1) * step)
         fired = self.boards.run_watchdogs(now)
         if report_at_once:
             self.boards.state_changed.difference_update(fired)
-        crossed = range(start + 1, end + 1)
-        if encoder_every and any(k % encoder_every == 0 for k in crossed):
-            self.send_encoders()
-        if (report_at_once and fired) or (heartbeat_every and any(k % heartbeat_every == 0 for k in crossed)):
+        # each board's cyclic messages at its own rates (its settings; the [boards] periods unless a
+        # misconfiguration or a setup changed them), so encoder_every and heartbeat_every go unused
+        due = cyclic.due(self.boards, start, end, step, lockstep=report_at_once)
+        for node, cmd in due:
+            self.send(node, cmd)
+        if report_at_once and fired and not any(cmd == cs.Heartbeat.CMD for _, cmd in due):
             self.send_heartbeats(self.node_ids)
         self.flush()
 
@@ -217,5 +237,8 @@ class Simulator:
             "axis_states": {str(n): a.state for n, a in self.boards.axes.items()},
             "axis_errors": {str(n): a.errors for n, a in self.boards.axes.items()},
             "faults": [f.describe() for f in self.injector.faults],
+            "bus_voltage_v": round(self.electrics.bus_voltage_v, 3),
+            "energy_j": round(self.electrics.energy_j, 3),
+            "sdo_writes": self.boards.sdo_writes,
             "fault_actions": {k: v for k, v in self.injector.counts.items() if v},
         }

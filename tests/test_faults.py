@@ -69,7 +69,7 @@ SAFE_STOP = [
     ("delay:ms=150,at=1.5", None, "encoder data of node", True),
     ("stall:node=2,at=1.5", 2, "encoder data of node 2", True),
     ("reboot:node=0,at=1.5,for=0.3", 0, "encoder data of node 0", True),
-    ("axis-error:node=1,at=1.5", 1, "node 1 reports axis error 0x00000200", False),
+    ("axis-error:node=1,at=1.5", 1, "node 1 reports axis error DC_BUS_UNDER_VOLTAGE (0x00000200)", False),
     ("spoof:node=1,at=1.5", 1, "inconsistent encoder data on node 1", False),
     ("drop:rate=0.7,at=1.5,seed=6", None, "encoder loss", False),
 ]

@@ -82,17 +82,18 @@ def test_a_node_that_falls_silent_faults_on_the_first_tick_past_the_age_limit():
 def test_an_axis_error_in_a_heartbeat_is_a_fault(node):
     m, boards = monitor(), Boards()
     boards.axes[node].axis_error = 0x200
-    with pytest.raises(ControlFault, match=rf"^node {node} reports axis error 0x00000200$"):
+    with pytest.raises(ControlFault, match=rf"^node {node} reports axis error DC_BUS_UNDER_VOLTAGE \(0x00000200\)$"):
         m.check(boards.axes, T0)
 
 
-@pytest.mark.parametrize("state", [AxisState.IDLE, AxisState.UNDEFINED, AxisState.FULL_CALIBRATION_SEQUENCE])
-def test_a_quiet_drop_out_of_closed_loop_with_no_error_code_is_a_fault(state):
+@pytest.mark.parametrize("state, name", [(AxisState.IDLE, "IDLE"), (AxisState.UNDEFINED, "UNDEFINED"),
+                                         (AxisState.FULL_CALIBRATION_SEQUENCE, "FULL_CALIBRATION_SEQUENCE")])
+def test_a_quiet_drop_out_of_closed_loop_with_no_error_code_is_a_fault(state, name):
     m, boards = monitor(), Boards()
     m.check(boards.axes, T0)
     boards.axes[1].axis_state = state  # a disarm with axis_error still 0
     assert boards.axes[1].axis_error == 0
-    with pytest.raises(ControlFault, match=rf"^node 1 left closed loop \(axis state {state}\)$"):
+    with pytest.raises(ControlFault, match=rf"^node 1 left closed loop \(axis state {name}\)$"):
         m.check(boards.axes, T0 + PERIOD)
 
 
@@ -296,10 +297,10 @@ def test_lockstep_turns_the_age_checks_off_and_no_more():
         m.check(boards.axes, tick_time(k))  # no new estimate either: that is the lockstep clock's timeout
     assert m.stale_ticks == 0 and m.loss == 0.0
     boards.axes[0].axis_error = 0x1
-    with pytest.raises(ControlFault, match="^node 0 reports axis error 0x00000001$"):
+    with pytest.raises(ControlFault, match=r"^node 0 reports axis error INITIALIZING \(0x00000001\)$"):
         m.check(boards.axes, T0)
     boards.axes[0].axis_error, boards.axes[0].axis_state = 0, AxisState.IDLE
-    with pytest.raises(ControlFault, match=r"^node 0 left closed loop \(axis state 1\)$"):
+    with pytest.raises(ControlFault, match=r"^node 0 left closed loop \(axis state IDLE\)$"):
         m.check(boards.axes, T0)
     boards.axes[0].axis_state = AxisState.CLOSED_LOOP_CONTROL
     boards.axes[1].inconsistent_times.extend([T0] * 21)

@@ -34,7 +34,7 @@ def rerun(path, config: config_mod.Config | None = None) -> dict:
     feed = step = reference = None
     sent: list = []
     max_diff = [0.0, 0.0, 0.0]
-    units = cs.WheelUnits(1.0)
+    units = cs.wheel_units(1.0, (1, 1, 1))
     for topic, _, msg in log.messages():
         if feed is None:  # the metadata precedes every message
             config = config or stored_config(log, required=True)
@@ -62,9 +62,9 @@ def rerun(path, config: config_mod.Config | None = None) -> dict:
             recorded = dict(sent[-3:])
             for i, node in enumerate(feed.hw.node_ids):
                 # as it went on the wire: float32 motor torque
-                computed = cs.TORQUE_LAYOUT.unpack(cs.TORQUE_LAYOUT.pack(units.motor_torque(result.tau[i])))[0]
+                computed = cs.TORQUE_LAYOUT.unpack(cs.TORQUE_LAYOUT.pack(units[i].motor_torque(result.tau[i])))[0]
                 if node in recorded:
-                    diff = abs(units.wheel_torque(computed - recorded[node]))
+                    diff = abs(units[i].wheel_torque(computed - recorded[node]))
                     if diff > max_diff[i] or math.isnan(diff):
                         max_diff[i] = diff
             sent = []

@@ -235,24 +235,31 @@ TWO_PI = 2.0 * math.pi
 
 @dataclass(frozen=True)
 class WheelUnits:
-    """Motor units on the wire <-> wheel units inside (rad, rad/s, N m).
+    """Motor units on the wire <-> wheel units inside (rad, rad/s, N m) for one wheel.
 
-    ``gear_ratio`` is motor turns per wheel turn. Real-time safe.
+    ``gear_ratio`` is motor turns per wheel turn; ``direction`` -1 for a motor
+    mounted the other way round ([can] wheel_directions). Real-time safe.
     """
 
     gear_ratio: float = 1.0
+    direction: int = 1
 
     def wheel_angle(self, pos_rev: float) -> float:
-        return pos_rev * TWO_PI / self.gear_ratio
+        return self.direction * pos_rev * TWO_PI / self.gear_ratio
 
     def wheel_speed(self, vel_rev_s: float) -> float:
-        return vel_rev_s * TWO_PI / self.gear_ratio
+        return self.direction * vel_rev_s * TWO_PI / self.gear_ratio
 
     def motor_turns(self, wheel_angle_rad: float) -> float:
-        return wheel_angle_rad * self.gear_ratio / TWO_PI
+        return self.direction * wheel_angle_rad * self.gear_ratio / TWO_PI
 
     def motor_torque(self, wheel_torque_nm: float) -> float:
-        return wheel_torque_nm / self.gear_ratio
+        return self.direction * wheel_torque_nm / self.gear_ratio
 
     def wheel_torque(self, motor_torque_nm: float) -> float:
-        return motor_torque_nm * self.gear_ratio
+        return self.direction * motor_torque_nm * self.gear_ratio
+
+
+def wheel_units(gear_ratio: float, directions) -> tuple[WheelUnits, ...]:
+    """Per wheel, in wheel order."""
+    return tuple(WheelUnits(gear_ratio, d) for d in directions)

@@ -8,9 +8,10 @@ across fields. The names most callers need are re-exported here.
 from .checks import budget_of, validate
 from .loader import MOVED, default_path, from_dict, load, load_file, load_string, load_waypoints
 from .schema import (AXES, BoardsConfig, CanConfig, Config, ControllerConfig, DaemonConfig, FirmwareSimConfig,
-                     LoggingConfig, PlantOverrides, RobotConfig, SimulationConfig, TrajectoryConfig)
+                     LoggingConfig, PlantOverrides, RobotConfig, SafetyConfig, SimulationConfig,
+                     TrajectoryConfig)
 
 __all__ = ["AXES", "MOVED", "BoardsConfig", "CanConfig", "Config", "ControllerConfig", "DaemonConfig",
-           "FirmwareSimConfig", "LoggingConfig", "PlantOverrides", "RobotConfig", "SimulationConfig",
+           "FirmwareSimConfig", "LoggingConfig", "PlantOverrides", "RobotConfig", "SafetyConfig", "SimulationConfig",
            "TrajectoryConfig", "budget_of", "default_path", "from_dict", "load", "load_file", "load_string",
            "load_waypoints", "validate"]

@@ -10,7 +10,10 @@ from __future__ import annotations
 from ..canbus.budget import MAX_LOAD, Budget, Flow, bus_budget
 from ..errors import ConfigError
 from .schema import (APPROACHES, AT_END, AXES, CONTROLLER_KINDS, FRAMES, INTEGRATOR_NAMES, ON_FAULT, ON_LOG_FAILURE,
-                     ON_START, REFERENCE_NAMES, TORQUE_FRAME_BYTES, Config)
+                     ON_START, PREFLIGHT, REFERENCE_NAMES, TELEMETRY_MODES, TORQUE_FRAME_BYTES, Config)
+from ..canbus.cansimple import TELEMETRY
+
+TELEMETRY_MESSAGES = len(TELEMETRY)  # per board: errors, Iq, temperatures, bus V and A, torques, powers
 
 
 def _one_of(where: str, value, choices) -> None:
@@ -105,10 +108,51 @@ def check_can(config: Config) -> None:
     if not 10_000 <= c.bitrate <= 1_000_000:
         raise ConfigError(f"[can] bitrate must be in 10000..1000000 bit/s (classical CAN), got {c.bitrate}")
     _one_of("[can] torque_frame_bytes", c.torque_frame_bytes, TORQUE_FRAME_BYTES)
+    _directions("[can] wheel_directions", c.wheel_directions)
+
+
+def _directions(where: str, values) -> None:
+    if any(v not in (1, -1) for v in values):
+        raise ConfigError(f"{where} must be 1 or -1 per wheel, got {list(values)}")
+
+
+def parse_version(text: str) -> tuple[int, int, int]:
+    """"0.6.10" -> (0, 6, 10); ConfigError otherwise."""
+    parts = text.split(".")
+    if len(parts) != 3 or not all(p.isdigit() for p in parts):
+        raise ConfigError(f"a version is three numbers a.b.c, got {text!r}")
+    return tuple(int(p) for p in parts)  # type: ignore[return-value]
 
 
 def check_boards(config: Config) -> None:
-    _non_negative("[boards]", config.boards, ("encoder_period_s", "heartbeat_period_s"))
+    b = config.boards
+    _non_negative("[boards]", b, ("encoder_period_s", "heartbeat_period_s", "watchdog_timeout_s",
+                                  "telemetry_rate_hz"))
+    _one_of("[boards] telemetry", b.telemetry, TELEMETRY_MODES)
+    _one_of("[boards] preflight", b.preflight, PREFLIGHT)
+    if not 0 <= b.preflight_window_s <= 10:
+        raise ConfigError(f"[boards] preflight_window_s must be in 0..10 s, got {b.preflight_window_s}")
+    if b.telemetry_rate_hz > 1000:
+        raise ConfigError(f"[boards] telemetry_rate_hz must be at most 1000 (the boards' 1 ms tick), "
+                          f"got {b.telemetry_rate_hz}")
+
+
+def check_safety(config: Config) -> None:
+    s = config.safety
+    _non_negative("[safety]", s, ("bus_voltage_warn_v", "bus_voltage_stop_v", "fet_temperature_warn_c",
+                                  "fet_temperature_stop_c", "motor_temperature_warn_c", "motor_temperature_stop_c",
+                                  "torque_shortfall_warn_nm", "torque_shortfall_stop_nm"))
+    if s.bus_voltage_warn_v and s.bus_voltage_stop_v and s.bus_voltage_warn_v < s.bus_voltage_stop_v:
+        raise ConfigError("[safety] bus_voltage_warn_v must be at or above bus_voltage_stop_v (the warning "
+                          "comes first as the voltage falls)")
+    for name in ("fet_temperature", "motor_temperature", "torque_shortfall"):
+        warn, stop = getattr(s, f"{name}_warn_c" if "temp" in name else f"{name}_warn_nm"), \
+            getattr(s, f"{name}_stop_c" if "temp" in name else f"{name}_stop_nm")
+        if warn and stop and warn > stop:
+            unit = "c" if "temp" in name else "nm"
+            raise ConfigError(f"[safety] {name}_warn_{unit} must be at or below {name}_stop_{unit}")
+    if not s.torque_shortfall_samples >= 1:
+        raise ConfigError(f"[safety] torque_shortfall_samples must be >= 1, got {s.torque_shortfall_samples}")
 
 
 def check_firmware_sim(config: Config) -> None:
@@ -118,6 +162,21 @@ def check_firmware_sim(config: Config) -> None:
     encoder = config.boards.encoder_period_s
     if encoder and f.plant_step_s > encoder + 1e-12:
         raise ConfigError("[firmware_sim] plant_step_s must not exceed [boards] encoder_period_s")
+    if f.wheel_nodes and sorted(f.wheel_nodes) != sorted(config.can.node_ids):
+        raise ConfigError(f"[firmware_sim] wheel_nodes {f.wheel_nodes} must be the boards of [can] node_ids "
+                          f"{list(config.can.node_ids)} in some order")
+    _directions("[firmware_sim] motor_directions", f.motor_directions)
+    for key in ("firmware_version", "hardware_version"):
+        try:
+            parse_version(getattr(f, key))
+        except ConfigError as exc:
+            raise ConfigError(f"[firmware_sim] {key}: {exc}") from None
+    p = f.power
+    _positive("[firmware_sim.power]", p, ("supply_voltage_v", "torque_constant_nm_per_a",
+                                          "motor_thermal_time_constant_s", "fet_thermal_time_constant_s"))
+    _non_negative("[firmware_sim.power]", p, ("source_resistance_ohm", "phase_resistance_ohm", "fet_resistance_ohm",
+                                              "motor_thermal_resistance_c_per_w", "fet_thermal_resistance_c_per_w",
+                                              "undervoltage_trip_v"))
 
 
 def check_daemon(config: Config) -> None:
@@ -173,6 +232,11 @@ def bus_flows(config: Config) -> list[Flow]:
         flows.append(Flow("encoder estimates", axes / boards.encoder_period_s, 8))
     if boards.heartbeat_period_s:
         flows.append(Flow("heartbeats", axes / boards.heartbeat_period_s, 8))
+    if boards.telemetry_rate_hz:
+        per_s = axes * TELEMETRY_MESSAGES * boards.telemetry_rate_hz
+        if boards.telemetry == "poll":
+            flows.append(Flow("telemetry requests (RTR)", per_s, 0))
+        flows.append(Flow("telemetry", per_s, 8))
     return flows
 
 
@@ -188,7 +252,7 @@ def check_budget(config: Config) -> None:
 
 
 CHECKS = (check_robot, check_controller, check_trajectory, check_simulation, check_can, check_boards,
-          check_firmware_sim, check_daemon, check_commands, check_logging, check_budget)
+          check_safety, check_firmware_sim, check_daemon, check_commands, check_logging, check_budget)
 
 
 def validate(config: Config) -> None:

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from ..control.integration import INTEGRATORS
 from ..control.model import AXES, Vec3
 from ..control.trajectories import NAMES as TRAJECTORY_NAMES
+from .schema_boards import PREFLIGHT, TELEMETRY_MODES, BoardsConfig, PowerConfig, SafetyConfig  # noqa: F401
 
 
 CONTROLLER_KINDS = ("bv", "ct")
@@ -207,18 +208,9 @@ class CanConfig:
     node_ids: tuple[int, int, int] = (0, 1, 2)
     gear_ratio: float = 1.0
     torque_frame_bytes: int = 4  # Set_Input_Torque payload sent: 4 (f32) or 8 (zero padded)
-
-
-@dataclass(frozen=True)
-class BoardsConfig:
-    """What the motor boards send, as configured on them (ODrive: ``<axis>.config.can``).
-
-    The daemon expects these (its loss monitor and the bus budget), and
-    ``firmware-sim`` sends at them. Periods in s; 0: the board does not send it.
-    """
-
-    encoder_period_s: float = 0.001  # ODrive encoder_msg_rate_ms = 1 (its default 10 is too slow)
-    heartbeat_period_s: float = 0.1  # ODrive heartbeat_msg_rate_ms = 100
+    # per wheel: 1 when positive motor rotation pushes the wheel along its wheel_angles_deg direction,
+    # -1 for a motor mounted the other way round (omr-rt check-wheels finds it)
+    wheel_directions: tuple[int, int, int] = (1, 1, 1)
 
 
 @dataclass(frozen=True)
@@ -233,6 +225,14 @@ class FirmwareSimConfig:
     velocity_noise_rev_s: float = 0.0  # std dev of velocity estimate noise
     seed: int = 1
     faults: list[str] = field(default_factory=list)  # fault specs, as firmware-sim --fault (README)
+    # the simulated robot's wiring: the board on each wheel (empty: [can] node_ids) and, per wheel,
+    # -1 for a motor mounted the other way round; a miswired robot for omr-rt check-wheels
+    wheel_nodes: list[int] = field(default_factory=list)
+    motor_directions: tuple[int, int, int] = (1, 1, 1)
+    wheels_in_air: bool = False  # the robot lifted: each wheel turns alone (bring-up), not the robot
+    firmware_version: str = "0.6.10"  # what Get_Version reports
+    hardware_version: str = "5.2.0"
+    power: PowerConfig = field(default_factory=PowerConfig)
 
 
 @dataclass(frozen=True)
@@ -319,6 +319,7 @@ class Config:
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
     can: CanConfig = field(default_factory=CanConfig)
     boards: BoardsConfig = field(default_factory=BoardsConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
     firmware_sim: FirmwareSimConfig = field(default_factory=FirmwareSimConfig)
     daemon: DaemonConfig = field(default_factory=DaemonConfig)
     commands: CommandsConfig = field(default_factory=CommandsConfig)

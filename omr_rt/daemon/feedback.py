@@ -20,6 +20,7 @@ class AxisFeedback:
     """What the host knows of one axis. Times are time.monotonic() [s]."""
 
     node_id: int
+    wheel_per_motor_rev: float = 2 * math.pi  # rad at the wheel per rev at the motor: direction * 2 pi / gear
     wheel_angle_rad: float = 0.0
     wheel_speed_rad_s: float = 0.0
     encoder_time: float = -math.inf
@@ -27,6 +28,7 @@ class AxisFeedback:
     axis_state: int = cs.AxisState.UNDEFINED
     axis_error: int = 0
     heartbeat_time: float = -math.inf
+    heartbeat_count: int = 0  # heartbeats received so far
     # the estimate checks: last accepted and last received (pos [rev], vel [rev/s], time)
     accepted: tuple | None = None
     received: tuple | None = None

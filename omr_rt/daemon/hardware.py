@@ -30,7 +30,9 @@ import time
 
 import can
 
+from ..boards.telemetry import BoardReports
 from ..canbus import cansimple as cs
+from ..canbus.odrive_enums import axis_state_name, describe_error
 from ..canbus.frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_RTR, from_message, to_message
 from ..config import CanConfig, Config
 from ..errors import BusError, ProtocolError
@@ -58,9 +60,11 @@ class OdriveAxes:
         self.max_speed_rev_s = max_wheel_speed_rad_s * cfg.gear_ratio / (2 * math.pi)
         self.encoder_period_s = encoder_period_s
         self.cfg = cfg
-        self.units = cs.WheelUnits(cfg.gear_ratio)
+        self.units = cs.wheel_units(cfg.gear_ratio, cfg.wheel_directions)  # per wheel
         self.node_ids = tuple(cfg.node_ids)
-        self.axes = {n: AxisFeedback(n) for n in self.node_ids}
+        # a motor mounted the other way round ([can] wheel_directions) turns and pushes with the other sign
+        self.axes = {n: AxisFeedback(n, d * _TWO_PI / cfg.gear_ratio) for n, d in zip(self.node_ids, cfg.wheel_directions)}
+        self.reports = BoardReports(self.node_ids)  # telemetry, versions, endpoint values
         self.feedback = tuple(self.axes[n] for n in self.node_ids)  # in wheel order 1, 2, 3
         self.tap = tap or (lambda direction, records, stamp: None)
         self.clock = clock
@@ -73,6 +77,7 @@ class OdriveAxes:
         pad = b"\0" * (cfg.torque_frame_bytes - 4)
         self._torque_pad = pad
         self._torque_ids = tuple(cs.arbitration_id(n, _TORQUE) for n in self.node_ids)
+        self._torque_scales = tuple(d / cfg.gear_ratio for d in cfg.wheel_directions)  # wheel -> motor N m
         self._send_records = getattr(bus, "send_records", None)  # localcan: no can.Message on the hot path
         self._recv_records = getattr(bus, "recv_records", None)
 
@@ -140,9 +145,9 @@ class OdriveAxes:
                 self.inconsistent += 1
                 return
             axis.accepted = axis.received
-            gear = self.cfg.gear_ratio  # as WheelUnits: rev at the motor -> rad at the wheel
-            axis.wheel_angle_rad = pos * _TWO_PI / gear
-            axis.wheel_speed_rad_s = vel * _TWO_PI / gear
+            scale = axis.wheel_per_motor_rev  # as WheelUnits (and the wheel's direction): rev at the motor -> rad
+            axis.wheel_angle_rad = pos * scale
+            axis.wheel_speed_rad_s = vel * scale
             axis.encoder_time = now
             axis.encoder_count += 1
         elif cmd == _HEARTBEAT:
@@ -152,12 +157,15 @@ class OdriveAxes:
                 self.invalid += 1
                 return
             axis.axis_state, axis.axis_error, axis.heartbeat_time = hb.axis_state, hb.axis_error, now
+            axis.heartbeat_count += 1
         else:
             try:
-                cs.decode(arbitration_id, bytes(data))
+                _, message = cs.decode(arbitration_id, bytes(data))
             except ProtocolError:
                 self.invalid += 1
-            # other valid frames (our own commands echoed, Get_Error answers) need no action
+                return
+            # telemetry and answers (Get_Error, Get_Version, TxSdo) are kept; our own commands echoed are not
+            self.reports.take(arbitration_id >> 5, message, now)
 
     # -- the real-time path --------------------------------------------------------
 
@@ -197,10 +205,10 @@ class OdriveAxes:
         A failed send is retried at once, at most ``send_retries`` times (a full TX queue
         drains in microseconds); True when every frame went out. While sends fail,
         ``send_failing_since`` says since when (time.monotonic()). Real-time path."""
-        gear, pad, pack = self.cfg.gear_ratio, self._torque_pad, _TORQUE_LAYOUT.pack
+        pad, pack = self._torque_pad, _TORQUE_LAYOUT.pack
         size = 4 + len(pad)
-        records = [(frame_id, 0, size, pack(torque / gear) + pad)
-                   for frame_id, torque in zip(self._torque_ids, wheel_torques)]
+        records = [(frame_id, 0, size, pack(torque * scale) + pad)
+                   for frame_id, scale, torque in zip(self._torque_ids, self._torque_scales, wheel_torques)]
         for _ in range(self.send_retries + 1):
             records = self._send_some(records)
             if not records:
@@ -251,9 +259,9 @@ class OdriveAxes:
         """Every axis in closed loop with no error."""
         return all(a.axis_state == cs.AxisState.CLOSED_LOOP_CONTROL and not a.axis_error for a in self.feedback)
 
-    def axis_states(self) -> dict[int, tuple[int, str]]:
-        """(axis state, axis error in hex) per node, for a message."""
-        return {a.node_id: (a.axis_state, hex(a.axis_error)) for a in self.feedback}
+    def axis_states(self) -> dict[int, str]:
+        """Axis state and axis error by ODrive's names per node, for a message."""
+        return {a.node_id: f"{axis_state_name(a.axis_state)}, {describe_error(a.axis_error)}" for a in self.feedback}
 
     def encoders_fresh(self, now: float, max_age_s: float) -> bool:
         return all(now - a.encoder_time < max_age_s for a in self.feedback)
@@ -264,6 +272,10 @@ class OdriveAxes:
         return 0.0 if since is None else time.monotonic() - since
 
     # -- lifecycle -------------------------------------------------------------------
+
+    def request(self, node_id: int, cmd: int) -> None:
+        """An RTR request for ``cmd`` to one node (telemetry, Get_Version); a failed send is counted."""
+        self._send_some([(cs.arbitration_id(node_id, cmd), FLAG_RTR, 8, b"")])
 
     def request_heartbeats(self) -> None:
         self._request(_HEARTBEAT)

@@ -25,6 +25,7 @@ timeout instead. Pure bookkeeping on numbers: real-time safe.
 from __future__ import annotations
 
 from ..canbus.cansimple import AxisState
+from ..canbus.odrive_enums import axis_state_name, describe_error
 from ..errors import ControlFault
 
 _CLOSED_LOOP = AxisState.CLOSED_LOOP_CONTROL
@@ -67,9 +68,10 @@ class SafetyMonitor:
                 raise ControlFault(f"encoder data of node {axis.node_id} is {(now - axis.encoder_time) * 1e3:.1f} ms "
                                    f"old (limit {self.max_encoder_age_s * 1e3:.1f} ms)")
             if axis.axis_error:
-                raise ControlFault(f"node {axis.node_id} reports axis error 0x{axis.axis_error:08X}")
+                raise ControlFault(f"node {axis.node_id} reports axis error {describe_error(axis.axis_error)}")
             if axis.axis_state != _CLOSED_LOOP:
-                raise ControlFault(f"node {axis.node_id} left closed loop (axis state {axis.axis_state})")
+                raise ControlFault(f"node {axis.node_id} left closed loop (axis state "
+                                   f"{axis_state_name(axis.axis_state)})")
             if ages and now - axis.heartbeat_time > self.heartbeat_timeout_s:
                 raise ControlFault(f"no heartbeat from node {axis.node_id} for "
                                    f"{(now - axis.heartbeat_time) * 1e3:.0f} ms")

@@ -121,15 +121,15 @@ def read_run(path: str | Path) -> RunData:
                                   f"wheel {1 + [len(e) >= 2 for e in encoders].index(False)}")
     info = log.run_info
     lockstep = info.mode == "lockstep"
-    units = cs.WheelUnits(config.can.gear_ratio)
+    units = cs.wheel_units(config.can.gear_ratio, config.can.wheel_directions)
     enc = [np.array(e, dtype=float) for e in encoders]
     stamps = enc[0][:, 0]
     period = config.firmware_sim.lockstep_step_s if lockstep else config.boards.encoder_period_s
     if not period > 0:
         raise IdentificationError(f"{where}: [boards] encoder_period_s is 0: the fit needs cyclic estimates")
     # the other wheels' estimates at the first wheel's (the same frames' batch on firmware-sim)
-    angles = np.stack([units.wheel_angle(np.interp(stamps, e[:, 0], e[:, 1])) for e in enc], axis=1)
-    speeds = np.stack([units.wheel_speed(np.interp(stamps, e[:, 0], e[:, 2])) for e in enc], axis=1)
+    angles = np.stack([u.wheel_angle(np.interp(stamps, e[:, 0], e[:, 1])) for u, e in zip(units, enc)], axis=1)
+    speeds = np.stack([u.wheel_speed(np.interp(stamps, e[:, 0], e[:, 2])) for u, e in zip(units, enc)], axis=1)
     if lockstep:
         times = lockstep_clock(np.array(ticks_before), np.array(ticks), period)
     else:
@@ -144,7 +144,7 @@ def read_run(path: str | Path) -> RunData:
     for sent in torque_stamps:
         before = np.searchsorted(stamps, sent, side="right") - 1
         torque_times.append(np.where(before < 0, times[0] - 1.0, times[np.clip(before, 0, None)]))
-    torque_values = [units.wheel_torque(np.array([v for _, v in t])) for t in torques]
+    torque_values = [u.wheel_torque(np.array([v for _, v in t])) for u, t in zip(units, torques)]
     return RunData(str(log.path), config, info, lockstep, times, angles, speeds, torque_times, torque_values,
                    period, stamps, torque_stamps)
 

@@ -1,0 +1,34 @@
+"""Which cyclic messages the boards send in a step: per board, at the rates its settings say.
+
+ODrive sends each cyclic message at its own ``<axis>.config.can.<name>_msg_rate_ms``
+(0: not sent), on its 1 ms tick. In lockstep a step is one tick of
+``lockstep_step_s``, and the encoder estimates go out every step (the host
+waits for them). Pure.
+"""
+
+from __future__ import annotations
+
+from omr_rt.canbus import cansimple as cs
+
+from .settings import RATE_SETTINGS
+
+# the order they go out in one step: estimates first (the host's tick waits for them), then the rest
+ORDER = (cs.EncoderEstimates.CMD, cs.Heartbeat.CMD) + tuple(c for c in RATE_SETTINGS if c not in (0x09, 0x01))
+
+
+def due(boards, start: int, end: int, step_s: float, lockstep: bool) -> list[tuple[int, int]]:
+    """(node, cmd) of the cyclic messages due in the ticks start+1 .. end, in sending order."""
+    crossed = range(start + 1, end + 1)
+    out = []
+    for cmd in ORDER:
+        for node, axis in boards.axes.items():
+            rate_ms = axis.rate_ms(cmd)
+            if not rate_ms:
+                continue
+            if lockstep and cmd == cs.EncoderEstimates.CMD:
+                every = 1
+            else:
+                every = max(1, round(rate_ms / 1000.0 / step_s))
+            if any(k % every == 0 for k in crossed):
+                out.append((node, cmd))
+    return out

@@ -1,0 +1,9 @@
+"""What the motor boards tell beyond the control loop's frames, and the checks made on it.
+
+``telemetry`` (the reports kept per board), ``poller`` (RTR requests spread
+over time), ``limits`` (the [safety] thresholds), ``endpoints`` (ODrive's
+flat endpoint list and RxSdo values), ``preflight`` (the checks before
+arming, a phase of the daemon's loop and ``omr-rt check-boards``), ``watch``
+(the daemon's use of them), ``setup`` (``omr-rt setup-boards``) and
+``wheels`` (``omr-rt check-wheels``).
+"""
