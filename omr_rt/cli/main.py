@@ -9,7 +9,8 @@ import sys
 
 from ..errors import OmrError
 
-SUBCOMMANDS = ("simulate", "run", "demo", "replay", "check_config", "send", "status", "teleop", "identify")
+SUBCOMMANDS = ("simulate", "run", "demo", "replay", "check_config", "send", "status", "teleop", "identify",
+               "check_boards", "setup_boards", "check_wheels")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import sys
 
 from ..daemon.service import Daemon, RunOptions
 from ..errors import ConfigError
@@ -56,4 +57,6 @@ def run(args) -> int:
         print_json(summary)
     else:
         print(format_run(summary))
+    if summary["state"] == "REFUSED":  # the pre-flight's failing line, as every refusal: one line on stderr
+        print(f"omr-rt: error: {summary['exit_reason']}", file=sys.stderr)
     return summary["exit_code"]

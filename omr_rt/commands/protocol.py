@@ -142,7 +142,8 @@ def unpack(data: bytes) -> Command:
 
 # -- the loop's state, for status: from the loop to the server -------------------------------
 
-STATES = ("STARTING", "DISARMED", "ARMING", "HOLD", "RUNNING", "STOPPING", "FAULT", "FINISHED", "ERROR")
+STATES = ("STARTING", "DISARMED", "ARMING", "HOLD", "RUNNING", "STOPPING", "FAULT", "FINISHED", "ERROR", "PREFLIGHT",
+          "REFUSED")
 SOURCES = ("none", "hold", "trajectory", "approach", "velocity", "goal", "path", "stop")
 _STATUS = struct.Struct("<BB16d3Q")  # state, source, target, pose, velocity, reference pose, reference velocity,
 # control time, ticks, deadline misses, send errors; then the fault's text (UTF-8)

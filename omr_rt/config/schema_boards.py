@@ -65,7 +65,7 @@ class PowerConfig:
 
     supply_voltage_v: float = 24.0
     source_resistance_ohm: float = 0.05
-    torque_constant_nm_per_a: float = 0.083  # ODrive: 8.27 / KV [rpm/V]
+    torque_constant_nm_per_a: float = 0.8  # ODrive: 8.27 / KV [rpm/V]; a direct-drive hub motor
     phase_resistance_ohm: float = 0.1
     fet_resistance_ohm: float = 0.02
     ambient_c: float = 25.0

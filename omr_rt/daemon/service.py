@@ -25,6 +25,9 @@ import signal
 import time
 from dataclasses import asdict, dataclass
 
+from ..boards.endpoints import load_endpoints
+from ..boards.preflight import Preflight, PreflightError
+from ..boards.watch import BoardWatch
 from ..canbus.bus import open_bus
 from ..config import Config
 from ..control.controllers import make_controller
@@ -93,6 +96,12 @@ class Daemon:
         self._watchdog = Every(self.notifier.watchdog_interval_s)  # systemd's WatchdogSec / 2
         self._status = Every(d.status_interval_s)
         self._status_to_server = Every(1.0 / config.commands.status_rate_hz)
+        # the boards: their endpoints file (a bad one is refused before any frame is sent), the
+        # telemetry watch and the pre-flight's lines (omr_rt.boards)
+        self.endpoints = load_endpoints(config.boards.endpoints_json, config.source) \
+            if config.boards.endpoints_json else None
+        self.watch: BoardWatch | None = None
+        self.preflight_lines: list = []
 
     # -- events, logging, systemd, the command server --------------------------------------
 
@@ -118,6 +127,8 @@ class Daemon:
             log.flush()
             if log.failed and self.log_failed_at is None:
                 self._log_failed()
+        if self.watch is not None:
+            self.watch.housekeeping(now)  # telemetry requests, log records and the [safety] limits
         if self._watchdog.due(now):
             self.notifier.watchdog()
         running = self.cycle.running if self.cycle else None
@@ -189,6 +200,10 @@ class Daemon:
                 self._run_phases(bus, interface, channel)
             finally:
                 bus.shutdown()
+        except PreflightError as exc:  # nothing armed: the boards are not fit (exit 2)
+            self.state = "REFUSED"
+            self.outcome = Outcome(exc.exit_code, f"refused: {exc}")
+            self.event("fault", "refused", str(exc))
         except ControlFault as exc:
             if self.state != "FAULT":  # a fault before arming: nothing to stop, but say it
                 self.state = "FAULT"
@@ -224,6 +239,8 @@ class Daemon:
         self.event("info", "starting", f"bus {interface}:{channel}, controller {self.kind}, "
                                        f"reference {self.trajectory_name}, "
                                        f"{'lockstep' if lockstep else f'{d.rate_hz:g} Hz'}")
+        self.watch = BoardWatch(hw, cfg, self.event, self.notifier.status, self.stop_requests.append,
+                                lambda: self.state in ("ARMING", "RUNNING"), self.log, self.t0_wall)
         self.loop = Loop(hw.read, self._housekeeping)
         self.pre_run = RealtimeClock(PRE_RUN_PERIOD_S, stop=requested)
         if not self.loop.run(Starting(hw, d.startup_timeout_s), self.pre_run, requested):
@@ -231,9 +248,19 @@ class Daemon:
             return
         start = True
         while True:
-            self.cycle = ArmingCycle(self, first=start)
-            after = self.cycle.run()  # "exit", "disarmed" or "latched"
+            checked = self._preflight(first=start)  # "ok", "refused" (a re-arm only: it stays disarmed), "stopped"
+            if checked == "stopped":
+                self._finish(f"{self.stop_requested} during the pre-flight check")
+                return
+            if checked == "ok":
+                self.cycle = ArmingCycle(self, first=start)
+                after = self.cycle.run()  # "exit", "disarmed" or "latched"
+            else:
+                after = "disarmed"
             start = False
+            if self.watch.stops and self.outcome.exit_code == EXIT_OK and after == "exit":
+                # a [safety] stop level: stopped under control, but stopped by the boards' state (exit 3)
+                self.state, self.outcome = "FAULT", Outcome(EXIT_FAULT, self.outcome.exit_reason)
             if after == "exit" or self.stop_requested:
                 break
             self.idle = Idle(self._crew(), self.cycle.fault if after == "latched" else None)
@@ -247,6 +274,32 @@ class Daemon:
             self.state = "FAULT" if fault else "FINISHED"
             self.outcome = Outcome(EXIT_FAULT, f"fault: {fault}") if fault else \
                 Outcome(EXIT_OK, f"stopped: {self.stop_requested} while disarmed")
+
+    def _preflight(self, first: bool) -> str:
+        """The boards' pre-flight check before ARMING (omr_rt.boards.preflight), its lines logged. A refusal
+        with [boards] preflight = "refuse" is a PreflightError (exit 2) before the first arming, and keeps a
+        re-arming daemon disarmed; with "warn" it is a warning."""
+        cfg = self.config
+        phase = Preflight(self.hw, cfg, self.endpoints, lockstep=self.options.lockstep)
+        self.transition("PREFLIGHT", "checking the boards")
+        if not self.loop.run(phase, self.pre_run, lambda: self.stop_requested is not None):
+            return "stopped"
+        self.preflight_lines = phase.lines
+        for line in phase.lines:
+            if line.verdict != "ok":
+                self.event("warning" if line.verdict in ("warn", "refuse") else "info",
+                           f"preflight-{line.verdict}", line.text())
+        refused = phase.refused
+        if not refused:
+            return "ok"
+        text = f"pre-flight: {refused[0].text()}" + (f" (and {len(refused) - 1} more)" if len(refused) > 1 else "")
+        if cfg.boards.preflight == "warn":
+            self.warnings.append(text)
+            return "ok"
+        if first:
+            raise PreflightError(text)
+        self.event("warning", "arm-refused", text)
+        return "refused"
 
     def _finish(self, reason: str) -> None:
         self.outcome = Outcome(EXIT_OK, f"stopped: {reason}")
@@ -273,4 +326,5 @@ class Daemon:
             log_failed_at_s=self.log_failed_at,
             stop=asdict(self.stop) if self.stop else None,
             commands=str(self.link.path) if self.link else None,
+            preflight=[line.as_dict() for line in self.preflight_lines],
         )

@@ -12,6 +12,8 @@ and ``mcap cat --json`` decode them with no code of this project):
   /omr/timing   per tick: tick, wake_latency_us, compute_us, missed
   /omr/events   lifecycle and faults: t, level, event, detail
   /omr/commands every request to the command socket: t, source, command, answer
+  /omr/boards   per board at [boards] telemetry_rate_hz: t, node, bus V and A, FET and motor temperature,
+                Iq setpoint and measured, torque target and estimate, powers, active errors, disarm reason
 
 Times: ``log_time`` is integer nanoseconds (simulated time for offline runs,
 CLOCK_REALTIME for the daemon); inside messages, ``t`` is seconds since the
@@ -28,6 +30,7 @@ import json
 from typing import NamedTuple
 
 from ..canbus.frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_RTR
+from ..canbus.odrive_enums import error_names
 from ..metrics.record import STATE_FIELDS
 
 # -- topics and metadata names ------------------------------------------------------
@@ -38,6 +41,7 @@ TX_TOPIC = "/can/tx"
 TIMING_TOPIC = "/omr/timing"
 EVENTS_TOPIC = "/omr/events"
 COMMANDS_TOPIC = "/omr/commands"
+BOARDS_TOPIC = "/omr/boards"
 FRAME_TOPICS = (RX_TOPIC, TX_TOPIC)
 
 CONFIG_METADATA = "omr_rt.config"  # source, toml: the effective config
@@ -102,8 +106,32 @@ COMMAND_SCHEMA = {
         "answer": {"type": "string"},
     },
 }
+# one board's telemetry: the fields of omr_rt.boards.telemetry (NaN until the board reported them)
+BOARD_FIELDS = (("bus_voltage_v", "DC bus voltage [V]"), ("bus_current_a", "the board's bus current [A]"),
+                ("fet_temperature_c", "inverter (FET) temperature [deg C]"),
+                ("motor_temperature_c", "motor thermistor [deg C]"), ("iq_setpoint_a", "Iq setpoint [A]"),
+                ("iq_measured_a", "Iq measured [A]"),
+                ("torque_target_nm", "the board's torque target, after its limits [N m at the motor]"),
+                ("torque_estimate_nm", "the board's estimate of the delivered torque [N m at the motor]"),
+                ("electrical_power_w", "electrical power into the motor [W]"),
+                ("mechanical_power_w", "mechanical power out of the motor [W]"))
+BOARDS_SCHEMA = {
+    "title": "omr_rt.Board",
+    "description": "One motor board's telemetry (ODrive Get_* messages); numbers are null until reported.",
+    "type": "object",
+    "properties": {
+        "t": {"type": "number", "description": "time since the daemon started [s]"},
+        "node": {"type": "integer"},
+        **{name: {"type": ["number", "null"], "description": text} for name, text in BOARD_FIELDS},
+        "active_errors": {"type": "integer", "description": "ODrive.Error bits; -1 until reported"},
+        "disarm_reason": {"type": "integer", "description": "ODrive.Error bits; -1 until reported"},
+        "errors": {"type": "string", "description": "active errors by name"},
+        "disarm": {"type": "string", "description": "disarm reason by name"},
+    },
+}
 CHANNELS = {STATE_TOPIC: STATE_SCHEMA, RX_TOPIC: FRAME_SCHEMA, TX_TOPIC: FRAME_SCHEMA,
-            TIMING_TOPIC: TIMING_SCHEMA, EVENTS_TOPIC: EVENT_SCHEMA, COMMANDS_TOPIC: COMMAND_SCHEMA}
+            TIMING_TOPIC: TIMING_SCHEMA, EVENTS_TOPIC: EVENT_SCHEMA, COMMANDS_TOPIC: COMMAND_SCHEMA,
+            BOARDS_TOPIC: BOARDS_SCHEMA}
 
 # -- messages (what the channels hold) ----------------------------------------------------
 
@@ -154,7 +182,7 @@ def parse_run_metadata(metadata: dict) -> RunInfo:
 
 # -- records: the loop -> logger hand-over ------------------------------------------------
 
-FRAMES_RECEIVED, FRAMES_SENT, STATE, TIMING, EVENT, METADATA, COMMAND = range(7)
+FRAMES_RECEIVED, FRAMES_SENT, STATE, TIMING, EVENT, METADATA, COMMAND, BOARD = range(8)
 
 
 class FramesReceived(NamedTuple):
@@ -207,7 +235,15 @@ class CommandRecord(NamedTuple):
     entry: bytes  # the command server's JSON: wall_ns, source, command, answer
 
 
-RECORD_TYPES = (FramesReceived, FramesSent, StateRecord, TimingRecord, EventRecord, MetadataRecord, CommandRecord)
+class BoardRecord(NamedTuple):
+    wall_ns: int
+    t: float
+    node: int
+    values: tuple  # BOARD_FIELDS' numbers, then active_errors and disarm_reason
+
+
+RECORD_TYPES = (FramesReceived, FramesSent, StateRecord, TimingRecord, EventRecord, MetadataRecord, CommandRecord,
+                BoardRecord)
 
 
 def frames_received(frames: list) -> tuple:
@@ -236,6 +272,18 @@ def metadata_record(name: str, data: dict) -> tuple:
 
 def command_record(t: float, entry: bytes) -> tuple:
     return (COMMAND, t, entry)
+
+
+def board_record(wall_ns: int, t: float, node: int, values: tuple) -> tuple:
+    return (BOARD, wall_ns, t, node, values)
+
+
+def board_message(t: float, node: int, values: tuple) -> dict:
+    """A board's record as its /omr/boards message (NaN as null: JSON has no NaN)."""
+    numbers = {name: (None if v != v else v) for (name, _), v in zip(BOARD_FIELDS, values)}
+    active, disarm = values[len(BOARD_FIELDS)], values[len(BOARD_FIELDS) + 1]
+    return {"t": t, "node": node, **numbers, "active_errors": active, "disarm_reason": disarm,
+            "errors": error_names(active) if active >= 0 else "", "disarm": error_names(disarm) if disarm >= 0 else ""}
 
 
 def decode(record: tuple):

@@ -102,6 +102,9 @@ def write_records(writer: LogWriter, records) -> None:
             writer.add(EVENTS_TOPIC, e.wall_ns, {"t": e.t, "level": e.level, "event": e.event, "detail": e.detail})
         elif kind == METADATA:
             writer.add_metadata(rec[1], rec[2])
+        elif kind == layout.BOARD:
+            b = layout.decode(rec)
+            writer.add(layout.BOARDS_TOPIC, b.wall_ns, layout.board_message(b.t, b.node, b.values))
         elif kind == COMMAND:
             entry = json.loads(rec[2])
             writer.add(COMMANDS_TOPIC, entry["wall_ns"], {"t": rec[1], "source": entry["source"],
