@@ -22,18 +22,28 @@ ROOT = Path(__file__).resolve().parent.parent
 class ProcessSim:
     """firmware-sim as a real process on localcan."""
 
-    def __init__(self, channel, config_path=None, lockstep=False, extra=()):
+    def __init__(self, channel, config_path=None, lockstep=False, extra=(), hand=False):
         args = [sys.executable, "-m", "firmware_sim", "--interface", "localcan", "--channel", channel, "--json"]
         if config_path:
             args += ["--config", str(config_path)]
         if lockstep:
             args.append("--lockstep")
-        self.proc = subprocess.Popen(args + list(extra), cwd=ROOT, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, text=True)
+        if hand:
+            args.append("--hand")
+        self.proc = subprocess.Popen(args + list(extra), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                     stdin=subprocess.PIPE if hand else None, text=True)
+
+    def turn(self, wheel: int, turns: float) -> None:
+        """A hand turns ``wheel`` (1-3) by ``turns`` wheel turns (with ``hand``)."""
+        self.proc.stdin.write(f"turn {wheel} {turns}\n")
+        self.proc.stdin.flush()
 
     def stop(self, sig=signal.SIGTERM) -> dict:
         if self.proc.poll() is None:
             self.proc.send_signal(sig)
+        if self.proc.stdin is not None:
+            self.proc.stdin.close()
+            self.proc.stdin = None
         out, err = self.proc.communicate(timeout=20)
         assert self.proc.returncode == 0, err
         return json.loads(out.strip().splitlines()[-1])
