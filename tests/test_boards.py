@@ -109,9 +109,11 @@ def test_limits_warn_then_stop_once_each_as_the_voltage_falls():
     for volts in (24.0, 21.0, 19.5, 19.4, 17.9, 17.0, 21.0, 19.0):
         reports[1].bus_voltage_v = volts
         seen.append([(level, text.split(":")[1].strip()) for level, text in limits.check(reports)])
-    assert seen == [[], [], [("warning", "bus voltage 19.5 V below 20 V ([safety] bus_voltage_warn_v)")], [],
-                    [("stop", "bus voltage 17.9 V below 18 V ([safety] bus_voltage_stop_v)")], [], [],
-                    [("warning", "bus voltage 19.0 V below 20 V ([safety] bus_voltage_warn_v)")]]
+    assert seen == [[], [], [("warning", "bus voltage 19.50 V below 20 V ([safety] bus_voltage_warn_v)")], [],
+                    [("stop", "bus voltage 17.90 V below 18 V ([safety] bus_voltage_stop_v)")], [], [],
+                    [("warning", "bus voltage 19.00 V below 20 V ([safety] bus_voltage_warn_v)")]]
+    reports[0].bus_voltage_v = 15.0  # a step past both levels: the warning first, then the stop
+    assert [level for level, _ in limits.check(reports)] == ["warning", "stop"]
 
 
 def test_torque_shortfall_counts_samples_in_a_row():
@@ -253,3 +255,29 @@ def test_a_sagging_supply_trips_the_boards_and_a_weak_motor_delivers_less():
     assert all(axis.errors == cs.AxisError.DC_BUS_UNDER_VOLTAGE for axis in boards.axes.values())
     assert tripped_at == pytest.approx((24.0 - 12.0) / 10.0, abs=0.005)  # the supply at the 12 V trip level
     assert electrics.report(1, cs.GetTorques.CMD).torque_estimate_nm == 0.0  # disarmed
+
+
+def test_the_boards_report_of_a_log():
+    from omr_rt.analysis.boards_report import BoardsReport
+
+    report = BoardsReport()
+    for t, volts, amps, motor in ((0.0, 24.0, 1.0, 30.0), (0.1, 23.0, 2.0, 31.0), (0.2, 22.0, None, 33.0)):
+        report.add({"t": t, "node": 1, "bus_voltage_v": volts, "bus_current_a": amps, "fet_temperature_c": 40.0,
+                    "motor_temperature_c": motor})
+    result = report.result()
+    assert (result["min_bus_voltage_v"], result["peak_bus_current_a"], result["peak_motor_temperature_c"]) == \
+        (22.0, 2.0, 33.0)
+    assert result["energy_j"] == pytest.approx(0.1 * (24.0 + 46.0) / 2)  # the trapezoid of V x I, where both came
+    assert BoardsReport().result() is None
+
+
+from hypothesis import given, strategies as st  # noqa: E402
+
+periods = st.one_of(st.none(), st.just(math.inf), st.floats(0.0, 10.0))
+
+
+@given(periods, st.floats(1e-4, 1.0), st.floats(1e-3, 1.0), st.floats(0.01, 1.0))
+def test_every_measured_period_gets_one_verdict(measured, expected, limit, loss):
+    """No measurement (zero, two boards' frames at one instant, none at all) makes the judging raise."""
+    for lines in (judge.encoder_period(0, measured, expected, limit, loss), judge.heartbeat_period(0, measured, expected, limit)):
+        assert len(lines) == 1 and lines[0].verdict in judge.VERDICTS

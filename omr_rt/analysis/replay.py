@@ -17,10 +17,11 @@ from ..canbus import cansimple as cs
 from ..canbus.budget import frame_bits
 from ..daemon.hardware import OdriveAxes
 from ..errors import LogError, OmrError
-from ..logs.layout import (COMMANDS_TOPIC, EVENTS_TOPIC, FRAME_TOPICS, RX_TOPIC, STATE_TOPIC, SUMMARY_METADATA,
+from ..logs.layout import (BOARDS_TOPIC, COMMANDS_TOPIC, EVENTS_TOPIC, FRAME_TOPICS, RX_TOPIC, STATE_TOPIC, SUMMARY_METADATA,
                            TIMING_TOPIC, frame_record)
 from ..logs.reader import McapLog
 from ..metrics.runstats import RunStats
+from .boards_report import BoardsReport
 
 
 def stored_config(log: McapLog, required: bool = False) -> config_mod.Config:
@@ -71,6 +72,7 @@ def report(path, bitrate: int | None = None) -> dict:
     first_stamp = last_stamp = None
     events, faults, commands = [], [], []
     step_torques = 0  # Set_Input_Torque frames since the last control step
+    boards = BoardsReport()
     for topic, _, msg in log.messages():
         if stats is None:  # the run's metadata precedes every message
             info = log.run_info
@@ -101,6 +103,8 @@ def report(path, bitrate: int | None = None) -> dict:
                            "detail": msg["detail"]})
             if msg["level"] == "fault":
                 faults.append(msg["detail"])
+        elif topic == BOARDS_TOPIC:
+            boards.add(msg)
         elif topic == COMMANDS_TOPIC:
             commands.append({"t": round(msg["t"], 6), "source": msg["source"], "command": msg["command"],
                              "answer": msg["answer"]})
@@ -134,4 +138,5 @@ def report(path, bitrate: int | None = None) -> dict:
         bitrate=rate,
         events=events,
         commands=commands,
+        boards=boards.result(),
     )

@@ -83,7 +83,7 @@ def errors(node: int, active: int, disarm_reason: int) -> list[Line]:
 
 def encoder_period(node: int, measured_s: float | None, expected_s: float, max_age_s: float,
                    max_loss: float = 0.5) -> list[Line]:
-    """``measured_s``: mean period over the window, inf when none came, None when not measured (lockstep).
+    """``measured_s``: the period measured, inf when none came, None when not measured (lockstep).
     Refused where the loss monitor would count ``max_loss`` ([daemon] max_encoder_loss) of the estimates
     as lost; a warning from half that (a loaded host's board simulator skips ticks too)."""
     setting = f"<axis>.config.can.encoder_msg_rate_ms = {max(1, round(expected_s * 1e3))}"
@@ -96,6 +96,9 @@ def encoder_period(node: int, measured_s: float | None, expected_s: float, max_a
     if measured_s > max_age_s:
         return [Line(node, "encoder period", value, "refuse",
                      f"longer than [daemon] max_encoder_age_s {_ms(max_age_s)}: every tick would FAULT; set {setting}")]
+    if measured_s < 0.5 * expected_s:
+        return [Line(node, "encoder period", value, "warn", f"faster than [boards] encoder_period_s: the bus "
+                                                           f"budget assumes {_ms(expected_s)}")]
     loss = 1.0 - expected_s / measured_s
     if loss >= max_loss:
         return [Line(node, "encoder period", value, "refuse",
@@ -104,9 +107,6 @@ def encoder_period(node: int, measured_s: float | None, expected_s: float, max_a
     if loss >= max_loss / 2:
         return [Line(node, "encoder period", value, "warn",
                      f"{loss:.0%} fewer estimates than expected: the loss monitor faults at {max_loss:.0%}")]
-    if measured_s < 0.5 * expected_s:
-        return [Line(node, "encoder period", value, "warn", f"faster than [boards] encoder_period_s: the bus "
-                                                           f"budget assumes {_ms(expected_s)}")]
     return [Line(node, "encoder period", value, "ok")]
 
 

@@ -35,7 +35,7 @@ class BoardLimits:
             for quantity, value, warn, stop, below, unit, key in self._levels(board):
                 if not math.isfinite(value):
                     continue
-                for level, limit in (("stop", stop), ("warning", warn)):
+                for level, limit in (("warning", warn), ("stop", stop)):  # a warning first, also when both at once
                     if not limit:
                         continue
                     crossed = value < limit if below else value > limit
@@ -43,7 +43,7 @@ class BoardLimits:
                     if crossed and tag not in self.raised:
                         self.raised.add(tag)
                         suffix = "stop" if level == "stop" else "warn"
-                        out.append((level, f"node {board.node_id}: {quantity} {value:.1f} {unit} "
+                        out.append((level, f"node {board.node_id}: {quantity} {value:.2f} {unit} "
                                            f"{'below' if below else 'above'} {limit:g} {unit} "
                                            f"([safety] {key}_{suffix}_{'v' if unit == 'V' else 'c'})"))
                     elif not crossed:
@@ -61,8 +61,8 @@ class BoardLimits:
         above_stop = above_stop + 1 if s.torque_shortfall_stop_nm and missing > s.torque_shortfall_stop_nm else 0
         self.shortfall[board.node_id] = (board.torque_samples, above_warn, above_stop)
         out = []
-        for level, count, limit, suffix in (("stop", above_stop, s.torque_shortfall_stop_nm, "stop"),
-                                            ("warning", above_warn, s.torque_shortfall_warn_nm, "warn")):
+        for level, count, limit, suffix in (("warning", above_warn, s.torque_shortfall_warn_nm, "warn"),
+                                            ("stop", above_stop, s.torque_shortfall_stop_nm, "stop")):
             tag = (board.node_id, "torque shortfall", level)
             if count >= s.torque_shortfall_samples and tag not in self.raised:
                 self.raised.add(tag)

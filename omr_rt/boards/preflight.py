@@ -7,7 +7,10 @@ and, with an endpoints file, reads the settings of
 :mod:`omr_rt.boards.board_settings` by RxSdo; over ``window_s`` it counts the
 estimates, heartbeats and bits on the bus (through the component's tap);
 then it waits at most ``answer_timeout_s`` more for answers, asking again for
-what is missing, and judges (:mod:`omr_rt.boards.judge`). In lockstep the
+what is missing, and judges (:mod:`omr_rt.boards.judge`). A board's message
+period is the median of the intervals between its frames' bus timestamps: a
+stall of the host (or of a simulator) lengthens one interval, a board set to
+10 ms lengthens them all. In lockstep the
 boards send on the host's torques only: periods and bus load are not
 measured. The lines are in ``lines``; ``refused`` are those that stop arming.
 """
@@ -15,6 +18,7 @@ measured. The lines are in ``lines``; ``refused`` are those that stop arming.
 from __future__ import annotations
 
 import math
+import statistics
 
 from ..canbus import cansimple as cs
 from ..canbus.budget import frame_bits
@@ -48,6 +52,7 @@ class Preflight:
         self._last_ask = -math.inf
         self._tap = None
         self.window_end = None  # (t, now, encoder counts, heartbeat counts, bits) when the window closed
+        self.stamps = {(n, cmd): [] for n in hw.node_ids for cmd in (cs.EncoderEstimates.CMD, cs.Heartbeat.CMD)}
 
     @property
     def refused(self) -> list[judge.Line]:
@@ -79,12 +84,28 @@ class Preflight:
         """Nothing after the tick: the phase's frames go out in ``tick`` (the component's sends)."""
 
     def _counting_tap(self, direction: int, records, stamp) -> None:
+        closed = self.window_end is not None
         for record in records:
             ident, flags, dlc = (record[1], record[2], record[3]) if direction == 0 else record[:3]
+            if closed:
+                break
             self.bits += frame_bits(0 if flags & FLAG_RTR else dlc)
-            if direction == 0 and ident & 0x1F == cs.Heartbeat.CMD and (ident >> 5) not in self.hw.axes:
-                self.foreign.add(ident >> 5)
+            if direction == 0 and not flags & FLAG_RTR:
+                node, cmd = ident >> 5, ident & 0x1F
+                stamps = self.stamps.get((node, cmd))
+                if stamps is not None:
+                    stamps.append(record[0])
+                elif cmd == cs.Heartbeat.CMD and node not in self.hw.axes:
+                    self.foreign.add(node)
         self._tap(direction, records, stamp)
+
+    def period(self, node: int, cmd: int, count: int, span: float) -> float:
+        """The median interval between the frames' bus timestamps [s]; inf when none came; from the count
+        over the span when the bus gives no timestamps."""
+        stamps = self.stamps[(node, cmd)]
+        if len(stamps) >= 3 and all(s > 0 for s in stamps):
+            return statistics.median(b - a for a, b in zip(stamps, stamps[1:]))
+        return span / count if count else math.inf
 
     # -- asking ------------------------------------------------------------------------------------------
 
@@ -133,11 +154,12 @@ class Preflight:
             lines += judge.firmware(node, version)
             lines += judge.errors(node, board.active_errors, board.disarm_reason)
             estimates = counts1[k] - self.counts0[k]
-            lines += judge.encoder_period(node, (span / estimates if estimates else math.inf) if measured else None,
+            lines += judge.encoder_period(node, self.period(node, cs.EncoderEstimates.CMD, estimates, span)
+                                          if measured else None,
                                           cfg.boards.encoder_period_s, cfg.daemon.max_encoder_age_s,
                                           cfg.daemon.max_encoder_loss)
             hb_measured = measured and span >= 2 * cfg.boards.heartbeat_period_s
-            lines += judge.heartbeat_period(node, (span / heartbeats if heartbeats else math.inf) if hb_measured
+            lines += judge.heartbeat_period(node, self.period(node, cs.Heartbeat.CMD, heartbeats, span) if hb_measured
                                             else None, cfg.boards.heartbeat_period_s, cfg.daemon.heartbeat_timeout_s)
             lines += judge.telemetry(node, board, cfg.safety)
             if axis.axis_state == cs.AxisState.CLOSED_LOOP_CONTROL:

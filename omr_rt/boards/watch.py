@@ -41,11 +41,13 @@ class BoardWatch:
             return
         self._received = received
         for level, text in self.limits.check(hw.reports):
-            if level == "stop" and self.armed():
+            if level == "stop":
                 self.event("warning", "board-stop", text)
-                self.status(f"STOPPING: {text}")
-                self.stops.append(text)
-                self.stop(text)
+                if self.armed():  # once: a second stop request would make the stop immediate
+                    self.status(f"STOPPING: {text}")
+                    if not self.stops:
+                        self.stop(text)
+                    self.stops.append(text)
             else:
                 self.event("warning", "board-warning", text)
                 self.status(f"WARNING: {text}")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 
+from ..analysis.boards_report import format_boards
 from ..analysis.replay import report
 from ..analysis.rerun import rerun
 from ..analysis.tobus import count_frames, to_bus
@@ -39,6 +40,7 @@ def format_report(summary: dict) -> str:
         ids = summary["frames_by_id"][direction]
         if ids:
             lines.append(f"frames {direction} by id: " + ", ".join(f"{k} {v}" for k, v in ids.items()))
+    lines += format_boards(summary["boards"])
     for e in summary["events"]:
         lines.append(f"  {e['t']:10.3f} s  {e['level']:7}  {e['event']}: {e['detail']}")
     if summary["commands"]:
