@@ -86,10 +86,13 @@ class Turn:
         return sorted(n for n, d in self.moves.items() if n != found[0] and abs(d) >= abs(found[1]) / 2)
 
 
-def watch_turn(watch: BusWatch, gear_ratio: float, timeout_s: float, clock=time.monotonic) -> Turn | None:
-    """Wait for a hand to turn some wheel and let go; what moved, or None after ``timeout_s`` of nothing."""
+def watch_turn(watch: BusWatch, gear_ratio: float, timeout_s: float, asked=lambda: None,
+               clock=time.monotonic) -> Turn | None:
+    """Where every wheel is, then ``asked()`` (the prompt: the person may turn from then on), then wait for a
+    hand to turn some wheel and let go; what moved, or None after ``timeout_s`` of nothing."""
     watch.wait(0.1)
     start = dict(watch.positions)
+    asked()
     moved, deadline = False, clock() + timeout_s
     last, still_since = dict(start), clock()
     while True:

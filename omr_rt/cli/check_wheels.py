@@ -51,9 +51,9 @@ def run(args) -> int:
         say("Lift the robot so that its wheels turn freely. The boards stay IDLE.")
         found_nodes, found_dirs = [], []
         for wheel in range(3):
-            say(f"Wheel {wheel + 1} (it pushes towards {angles[wheel]:g} deg, 0 deg the robot's front, 90 deg its "
-                f"left): turn it by hand about a quarter turn the way it pushes, then let go.")
-            turn = watch_turn(watch, can_cfg.gear_ratio, timeout)
+            prompt = (f"Wheel {wheel + 1} (it pushes towards {angles[wheel]:g} deg, 0 deg the robot's front, 90 deg "
+                      f"its left): turn it by hand about a quarter turn the way it pushes, then let go.")
+            turn = watch_turn(watch, can_cfg.gear_ratio, timeout, asked=lambda: say(prompt))
             if turn is None or turn.mover() is None:
                 raise OmrError(f"no wheel turned within {timeout:g} s (wheel {wheel + 1})")
             node, rev = turn.mover()
