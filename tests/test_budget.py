@@ -41,7 +41,7 @@ def test_over_100_percent_is_refused_everywhere(tmp_path, cli):
 
 
 def test_check_config_ok_on_shipped_files(cli):
-    for name in ("config/omr.toml", "config/robot.toml"):
+    for name in ("config/omr.toml", "config/robot.toml", "config/bringup.toml"):
         result = cli("check-config", name)
         assert result.returncode == 0, result.stderr
         assert "condition (14) holds" in result.stdout and result.stdout.strip().endswith(": ok")

@@ -71,3 +71,26 @@ def run_lockstep(tmp_path, channel, sim_config, host_config) -> dict:
     sim.stop()
     assert summary is not None, err
     return summary
+
+
+def test_the_bringup_config_holds_a_lifted_robot(tmp_path, channel):
+    """config/bringup.toml against firmware-sim with the wheels in the air (lockstep, the constant reference):
+    it arms, holds the start pose within its low bounds and torque limit, and stops cleanly."""
+    import tomllib
+
+    import tomli_w
+
+    data = tomllib.loads((ROOT / "config" / "bringup.toml").read_text())
+    data["can"].update(interface="localcan", channel=channel)
+    data["commands"] = {"socket": str(tmp_path / "bringup.sock")}
+    data["firmware_sim"] = {"wheels_in_air": True}
+    data["plant"] = {"viscous_friction_nm_s_per_rad": [0.002, 0.002, 0.002]}
+    config = tmp_path / "bringup.toml"
+    config.write_text(tomli_w.dumps(data))
+    sim = ProcessSim(channel, config, lockstep=True)
+    code, summary, err = finish(start_daemon(channel, config, "--lockstep", "--trajectory", "constant",
+                                             "--duration", 3))
+    sim.stop()
+    assert code == 0, err
+    assert summary["ticks"] >= 2990 and summary["max_bound_violation"] == [0.0, 0.0, 0.0]
+    assert max(summary["max_abs_torque"]) <= 0.3 and max(summary["final_position_error"]) < 1e-3

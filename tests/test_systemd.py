@@ -52,10 +52,10 @@ def test_notifier_path_and_abstract_and_absent(tmp_path):
     sock.close(), abstract.close()
 
 
-def notify_run(tmp_path, channel, *sim_faults, duration=3):
+def notify_run(tmp_path, channel, *sim_faults, duration=3, extra=""):
     """A daemon under a (fake) systemd: its notify messages with their arrival times [s]."""
     notify = listen(tmp_path / "notify")
-    cfg = write_config(tmp_path)
+    cfg = write_config(tmp_path, extra)
     sim = ProcessSim(channel, cfg, extra=[a for f in sim_faults for a in ("--fault", f)])
     env = dict(os.environ, NOTIFY_SOCKET=str(tmp_path / "notify"), WATCHDOG_USEC="200000")
     daemon = start_daemon(channel, cfg, "--duration", duration, log=tmp_path / "n.mcap", env=env)
@@ -99,9 +99,11 @@ def test_daemon_speaks_the_notify_protocol(tmp_path, channel):
 
 
 def test_the_watchdog_is_fed_while_waiting_for_fresh_estimates(tmp_path, channel):
-    """Encoder estimates lost for the first 1.5 s: the daemon arms, waits for fresh data (READY comes
-    once it controls) and keeps pinging systemd's watchdog all along, then runs."""
-    messages, summary = notify_run(tmp_path, channel, "drop:for=1.5", duration=2)
+    """Encoder estimates lost for the first 2.5 s: the daemon arms, waits for fresh data (READY comes
+    once it controls) and keeps pinging systemd's watchdog all along, then runs. (The pre-flight, before
+    arming, sees no estimates either: here it only warns, so that the daemon arms.)"""
+    messages, summary = notify_run(tmp_path, channel, "drop:for=2.5", duration=2,
+                                   extra='[boards]\npreflight = "warn"\n')
     arming = next(t for t, m in messages if m.startswith("STATUS=ARMING"))
     ready = next(t for t, m in messages if m.startswith("READY=1"))
     assert ready - arming > 0.8  # it did wait for the estimates
@@ -119,13 +121,14 @@ def unit_settings(text: str) -> dict[str, str]:
 
 def test_a_fault_is_latched_and_a_crash_is_restarted():
     """systemd's rule (systemd.service(5)): Restart=on-failure restarts on a non-zero exit code or
-    a signal, except the codes in RestartPreventExitStatus. Exit 3 is the daemon's FAULT."""
+    a signal, except the codes in RestartPreventExitStatus. Exit 3 is the daemon's FAULT, exit 2 a refusal
+    (a bad config, or a board the pre-flight refused)."""
     settings = unit_settings(UNIT.read_text())
     assert settings["Restart"] == "on-failure"
     prevented = settings["RestartPreventExitStatus"].split()
-    assert prevented == ["3"]
+    assert prevented == ["2", "3"]
     restarts = lambda code: code != 0 and str(code) not in prevented  # noqa: E731
-    assert not restarts(3) and restarts(1) and not restarts(0)
+    assert not restarts(3) and not restarts(2) and restarts(1) and not restarts(0)
     robot = config_mod.load_file(ROOT / "config" / "robot.toml")
     assert robot.daemon.on_start == "hold"  # so that a restart after a crash drives nowhere
 
@@ -150,3 +153,16 @@ def test_systemd_analyze_verify(tmp_path):
     # verify exits 0 on unknown keys and bad values; it only warns, naming the file
     problems = [line for line in result.stderr.splitlines() if "omr-rt.service" in line]
     assert result.returncode == 0 and not problems, result.stderr
+
+
+def test_the_can_link_file_sets_the_bitrate_the_robot_config_says():
+    """systemd/80-can0.network (systemd.network(5), its [CAN] section) against config/robot.toml."""
+    import configparser
+
+    network = configparser.ConfigParser()
+    network.optionxform = str
+    network.read(ROOT / "systemd" / "80-can0.network")
+    robot = config_mod.load_file(ROOT / "config" / "robot.toml")
+    assert network["Match"]["Name"] == robot.can.channel == "can0"
+    assert int(network["CAN"]["BitRate"]) == robot.can.bitrate == 1_000_000
+    assert network["CAN"]["RestartSec"] == "100ms"  # bus-off recovery, as ip link's restart-ms 100
