@@ -2,6 +2,8 @@
 before the board reaches its own limit; the log's /omr/boards channel and replay's report of it."""
 
 import json
+import os
+import socket
 import subprocess
 import sys
 
@@ -35,9 +37,20 @@ FAULTS = [
 def test_a_warning_then_the_controlled_stop_before_the_board_trips(tmp_path, channel, fault, names):
     config = write_config(tmp_path, SAFETY)
     log = tmp_path / "telemetry.mcap"
+    notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)  # systemd's end of sd_notify
+    notify.bind(str(tmp_path / "notify"))
     sim = ProcessSim(channel, config, extra=["--fault", fault])
-    code, summary, err = finish(start_daemon(channel, config, "--duration", 12, log=log))
+    code, summary, err = finish(start_daemon(channel, config, "--duration", 12, log=log,
+                                             env=dict(os.environ, NOTIFY_SOCKET=str(tmp_path / "notify"))))
     sim.stop()
+    notify.setblocking(False)
+    statuses = []
+    while True:
+        try:
+            statuses += [line for line in notify.recv(4096).decode().splitlines() if line.startswith("STATUS=")]
+        except BlockingIOError:
+            break
+    notify.close()
     assert code == 3, err
     assert summary["state"] == "FAULT" and summary["exit_reason"].startswith("stopped: node ") and \
         names in summary["exit_reason"]
@@ -48,6 +61,9 @@ def test_a_warning_then_the_controlled_stop_before_the_board_trips(tmp_path, cha
     end = next(k for k, (_, name, text) in enumerate(seen) if name == "stopped" and text.startswith("controlled stop"))
     assert warning < stop < end
     stopped = seen[end][0]
+    said = [k for k, line in enumerate(statuses) if names in line]
+    assert statuses[said[0]].startswith("STATUS=WARNING: node ")  # what systemctl status shows, in order
+    assert any(statuses[k].startswith("STATUS=STOPPING: node ") for k in said[1:])
     # no board reported an error (its own trip) while the daemon controlled: it stopped first
     tripped = [t for t, node, cmd, data in frames(log, "/can/rx")
                if cmd == cs.Heartbeat.CMD and cs.Heartbeat.decode(data).axis_error and t <= stopped]
