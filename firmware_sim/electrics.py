@@ -82,9 +82,9 @@ class Electrics:
             physics.electrical_power_w = physics.mechanical_power_w + copper
             total += physics.electrical_power_w + fet
             heating = self.injector.extra_heating(node, now)
-            physics.motor_temperature_c = _first_order(physics.motor_temperature_c,
-                                                       p.ambient_c + p.motor_thermal_resistance_c_per_w * copper,
-                                                       p.motor_thermal_time_constant_s, duration_s) + heating * duration_s
+            motor = _first_order(physics.motor_temperature_c, p.ambient_c + p.motor_thermal_resistance_c_per_w * copper,
+                                 p.motor_thermal_time_constant_s, duration_s)
+            physics.motor_temperature_c = motor + heating * duration_s
             physics.fet_temperature_c = _first_order(physics.fet_temperature_c,
                                                      p.ambient_c + p.fet_thermal_resistance_c_per_w * fet,
                                                      p.fet_thermal_time_constant_s, duration_s)

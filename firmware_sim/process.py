@@ -52,7 +52,8 @@ class Simulator:
         self.boards = Boards.create(self.node_ids, sim.torque_limit_nm, sim.watchdog_timeout_s)
         # the boards' settings, versions and wiring ([firmware_sim] wheel_nodes, motor_directions), the
         # misconfigurations among the faults, and the physics of what they measure (firmware_sim.electrics)
-        version = cs.GetVersion(2, *map(int, sim.hardware_version.split(".")), *map(int, sim.firmware_version.split(".")))
+        version = cs.GetVersion(2, *map(int, sim.hardware_version.split(".")),
+                                *map(int, sim.firmware_version.split(".")))
         for node, axis in self.boards.axes.items():
             axis.settings, axis.version = initial_settings(config, node), version
             axis.saved = dict(axis.settings)

@@ -21,7 +21,10 @@ BASE = (ROOT / "config" / "omr.toml").read_text()
 # Limits for tests that are not about them: a loaded 2-core CI machine stalls processes for
 # tens of milliseconds, which the defaults would rightly call a fault.
 TOLERANT = {"daemon": {"max_encoder_age_s": 0.2, "heartbeat_timeout_s": 1.0},
-            "firmware_sim": {"watchdog_timeout_s": 0.5}}
+            "firmware_sim": {"watchdog_timeout_s": 0.5},
+            # the daemon's pre-flight measures the encoder period (50 estimates), not the heartbeat's:
+            # tests that time a fault from the simulator's start keep their running time before it
+            "boards": {"preflight_window_s": 0.05}}
 
 
 def _merge(into: dict, table: dict) -> dict:

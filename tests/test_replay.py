@@ -46,8 +46,8 @@ def test_report_has_the_keys_and_values_of_run_json(lockstep_log, cli):
     # 3 s of the daisy, then the controlled stop's ticks
     assert replayed["ticks"] == run_summary["ticks"] > 3000 and replayed["finished"] is True
     assert replayed["frames_by_id"]["tx"]["0x00E"] == run_summary["ticks"] + 1  # every tick + the zero at the end
-    assert [e["event"] for e in replayed["events"]] == ["commands", "starting", "arming", "running", "stopping",
-                                                        "stopped"]
+    assert [e["event"] for e in replayed["events"]] == ["commands", "starting", "preflight", "preflight-done", "arming",
+                                                        "running", "stopping", "stopped"]
 
 
 def test_rerun_with_the_same_config_reproduces_the_torques(lockstep_log):

@@ -23,7 +23,8 @@ class BoardsReport:
                                              "peak_fet_temperature_c": None, "peak_motor_temperature_c": None,
                                              "energy_j": 0.0})
         entry["records"] += 1
-        for key, field, pick in (("min_bus_voltage_v", "bus_voltage_v", min), ("peak_bus_current_a", "bus_current_a", max),
+        for key, field, pick in (("min_bus_voltage_v", "bus_voltage_v", min),
+                                 ("peak_bus_current_a", "bus_current_a", max),
                                  ("peak_fet_temperature_c", "fet_temperature_c", max),
                                  ("peak_motor_temperature_c", "motor_temperature_c", max)):
             value = message.get(field)
@@ -48,7 +49,8 @@ class BoardsReport:
             values = [e[key] for e in self.nodes.values() if e[key] is not None]
             return pick(values) if values else None
 
-        return {"min_bus_voltage_v": over("min_bus_voltage_v", min), "peak_bus_current_a": over("peak_bus_current_a", max),
+        return {"min_bus_voltage_v": over("min_bus_voltage_v", min),
+                "peak_bus_current_a": over("peak_bus_current_a", max),
                 "peak_fet_temperature_c": over("peak_fet_temperature_c", max),
                 "peak_motor_temperature_c": over("peak_motor_temperature_c", max),
                 "energy_j": round(sum(e["energy_j"] for e in self.nodes.values()), 6),

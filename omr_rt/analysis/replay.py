@@ -17,7 +17,8 @@ from ..canbus import cansimple as cs
 from ..canbus.budget import frame_bits
 from ..daemon.hardware import OdriveAxes
 from ..errors import LogError, OmrError
-from ..logs.layout import (BOARDS_TOPIC, COMMANDS_TOPIC, EVENTS_TOPIC, FRAME_TOPICS, RX_TOPIC, STATE_TOPIC, SUMMARY_METADATA,
+from ..logs.layout import (BOARDS_TOPIC, COMMANDS_TOPIC, EVENTS_TOPIC, FRAME_TOPICS, RX_TOPIC, STATE_TOPIC,
+                           SUMMARY_METADATA,
                            TIMING_TOPIC, frame_record)
 from ..logs.reader import McapLog
 from ..metrics.runstats import RunStats

@@ -58,7 +58,7 @@ def judge_settings(node: int, values: dict, config) -> list[Line]:
                               f"{WATCHDOG_TIMEOUT} = {wanted[WATCHDOG_TIMEOUT]:g} {fix}"))
         elif WATCHDOG_TIMEOUT in values:
             timeout, want = values[WATCHDOG_TIMEOUT], wanted[WATCHDOG_TIMEOUT]
-            verdict = "ok" if timeout > 0 and want / 2 <= timeout <= want * 2 else ("refuse" if timeout <= 0 else "warn")
+            verdict = "refuse" if timeout <= 0 else "ok" if want / 2 <= timeout <= want * 2 else "warn"
             lines.append(Line(node, "watchdog", f"on, timeout {timeout:.3g} s", verdict,
                               "" if verdict == "ok" else f"[boards] watchdog_timeout_s is {want:g} s: set "
                                                          f"{WATCHDOG_TIMEOUT} = {want:g} {fix}"))
@@ -85,9 +85,9 @@ def judge_settings(node: int, values: dict, config) -> list[Line]:
     off = [p for p, v in rates.items() if v != wanted[p]]
     if off:
         mode = config.boards.telemetry
+        want = f"them at {wanted[off[0]]} ms" if mode == "cyclic" else "them off (0): the daemon polls"
         lines.append(Line(node, "telemetry rates", ", ".join(f"{p.split('.')[-1]} {rates[p]}" for p in off), "warn",
-                          f"[boards] telemetry = \"{mode}\" wants " + ("them at "
-                          f"{wanted[off[0]]} ms" if mode == "cyclic" else "them off (0): the daemon polls") + f" {fix}"))
+                          f"[boards] telemetry = \"{mode}\" wants {want} {fix}"))
     if TORQUE_CONSTANT in values and CURRENT_LIMIT in values:
         board_limit = values[TORQUE_CONSTANT] * values[CURRENT_LIMIT]
         needed = config.daemon.torque_limit_nm / config.can.gear_ratio

@@ -75,7 +75,8 @@ class Preflight:
         if t - self.t0 >= self.window_s and self.window_end is None:
             self.window_end = (t, now, hw.encoder_counts(), tuple(a.heartbeat_count for a in hw.feedback),
                                self.bits)
-        if self.window_end is not None and (not self._missing() or t - self.t0 >= self.window_s + self.answer_timeout_s):
+        waited = t - self.t0 >= self.window_s + self.answer_timeout_s
+        if self.window_end is not None and (waited or not self._missing()):
             hw.tap, self._tap = self._tap, None
             self.lines = self._judge()
             self.over = True

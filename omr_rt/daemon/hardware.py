@@ -63,7 +63,8 @@ class OdriveAxes:
         self.units = cs.wheel_units(cfg.gear_ratio, cfg.wheel_directions)  # per wheel
         self.node_ids = tuple(cfg.node_ids)
         # a motor mounted the other way round ([can] wheel_directions) turns and pushes with the other sign
-        self.axes = {n: AxisFeedback(n, d * _TWO_PI / cfg.gear_ratio) for n, d in zip(self.node_ids, cfg.wheel_directions)}
+        self.axes = {n: AxisFeedback(n, d * _TWO_PI / cfg.gear_ratio)
+                     for n, d in zip(self.node_ids, cfg.wheel_directions)}
         self.reports = BoardReports(self.node_ids)  # telemetry, versions, endpoint values
         self.feedback = tuple(self.axes[n] for n in self.node_ids)  # in wheel order 1, 2, 3
         self.tap = tap or (lambda direction, records, stamp: None)

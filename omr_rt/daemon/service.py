@@ -284,11 +284,13 @@ class Daemon:
         self.transition("PREFLIGHT", "checking the boards")
         if not self.loop.run(phase, self.pre_run, lambda: self.stop_requested is not None):
             return "stopped"
-        self.preflight_lines = phase.lines
-        for line in phase.lines:
-            if line.verdict != "ok":
-                self.event("warning" if line.verdict in ("warn", "refuse") else "info",
-                           f"preflight-{line.verdict}", line.text())
+        self.preflight_lines = lines = phase.lines
+        for line in lines:  # what is wrong, and the evidence of a board's last fault (before arming clears it)
+            if line.verdict in ("warn", "refuse") or (line.verdict == "info" and line.check == "errors"):
+                self.event("info" if line.verdict == "info" else "warning", f"preflight-{line.verdict}", line.text())
+        counts = {v: sum(line.verdict == v for line in lines) for v in ("ok", "warn", "refuse")}
+        self.event("info", "preflight-done", f"{counts['ok']} ok, {counts['warn']} warnings, {counts['refuse']} refused"
+                   + ("" if self.endpoints else "; the settings not read (no [boards] endpoints_json)"))
         refused = phase.refused
         if not refused:
             return "ok"
