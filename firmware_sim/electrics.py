@@ -16,7 +16,8 @@ Per board, each step (:meth:`Electrics.step`):
   tau (the ``overtemp`` fault adds its heating rate to the motor's).
 
 The boards disarm with DC_BUS_UNDER_VOLTAGE, MOTOR_OVER_TEMP or
-INVERTER_OVER_TEMP past the trip levels, as ODrive at its own limits. Pure,
+INVERTER_OVER_TEMP past the trip levels, as ODrive at its own limits. :func:`equip`
+sets the boards up as the config says (settings, versions, wiring). Pure,
 given the boards, the plant and the fault injector.
 """
 
@@ -27,6 +28,8 @@ from dataclasses import dataclass
 
 from omr_rt.canbus import cansimple as cs
 from omr_rt.config.schema import PowerConfig
+
+from .settings import initial_settings
 
 
 @dataclass
@@ -111,6 +114,16 @@ class Electrics:
                 axis.disarm(error)
                 boards.state_changed.add(node)
 
+    def message(self, axis, cmd: int):
+        """Message ``cmd`` of ``axis`` as its board would send it now ("encoder": the process's plant)."""
+        if cmd == cs.ErrorStatus.CMD:
+            return cs.ErrorStatus(axis.errors, axis.disarm_reason)
+        if cmd == cs.Heartbeat.CMD:
+            return axis.heartbeat()
+        if cmd == cs.EncoderEstimates.CMD:
+            return "encoder"
+        return self.report(axis.node_id, cmd)
+
     def report(self, node: int, cmd: int):
         """The telemetry message ``cmd`` of ``node`` as its board would send it now."""
         physics = self.boards[node]
@@ -129,3 +142,17 @@ class Electrics:
 
 def _first_order(value: float, target: float, tau_s: float, dt: float) -> float:
     return target + (value - target) * math.exp(-dt / tau_s)
+
+
+def equip(config, boards, injector) -> tuple[dict, Electrics]:
+    """The simulated boards as the config sets them up: their settings and versions
+    (:mod:`firmware_sim.settings`), the misconfigurations among the faults; the wiring
+    ([firmware_sim] wheel_nodes: node -> wheel index) and the physics of what they measure."""
+    sim = config.firmware_sim
+    version = cs.GetVersion(2, *map(int, sim.hardware_version.split(".")), *map(int, sim.firmware_version.split(".")))
+    for node, axis in boards.axes.items():
+        axis.settings, axis.version = initial_settings(config, node), version
+        axis.saved = dict(axis.settings)
+    injector.misconfigure(boards)
+    wheel_of = {node: wheel for wheel, node in enumerate(sim.wheel_nodes or config.can.node_ids)}
+    return wheel_of, Electrics(sim.power, tuple(config.can.node_ids), wheel_of, injector)

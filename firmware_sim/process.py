@@ -32,10 +32,9 @@ from omr_rt.realtime.setup import set_timer_slack
 
 from . import cyclic
 from .board import Boards
-from .electrics import Electrics
+from .electrics import equip
 from .faults import FaultInjector
 from .plant import Plant, plant_units
-from .settings import initial_settings
 
 FIRMWARE_TICK_S = 0.001
 
@@ -50,16 +49,8 @@ class Simulator:
         sim = config.firmware_sim
         self.node_ids = tuple(config.can.node_ids)
         self.boards = Boards.create(self.node_ids, sim.torque_limit_nm, sim.watchdog_timeout_s)
-        # the boards' settings, versions and wiring ([firmware_sim] wheel_nodes, motor_directions), the
-        # misconfigurations among the faults, and the physics of what they measure (firmware_sim.electrics)
-        version = cs.GetVersion(2, *map(int, sim.hardware_version.split(".")),
-                                *map(int, sim.firmware_version.split(".")))
-        for node, axis in self.boards.axes.items():
-            axis.settings, axis.version = initial_settings(config, node), version
-            axis.saved = dict(axis.settings)
-        self.injector.misconfigure(self.boards)
-        self.wheel_of = {node: wheel for wheel, node in enumerate(sim.wheel_nodes or self.node_ids)}
-        self.electrics = Electrics(sim.power, self.node_ids, self.wheel_of, self.injector)
+        # the boards' settings, versions, wiring and misconfigurations, and the physics of what they measure
+        self.wheel_of, self.electrics = equip(config, self.boards, self.injector)
         self.plant = Plant(RobotModel.from_config(config.plant_robot()),
                            plant_units(config.can.gear_ratio, sim.motor_directions), sim,
                            config.simulation.initial_pose, config.simulation.initial_velocity)
@@ -98,11 +89,8 @@ class Simulator:
     def send(self, node: int, message) -> None:
         if self.injector.silent(node, self.now):
             return  # stalled or rebooting: the node sends nothing
-        if isinstance(message, int):  # a telemetry message: what the board measures now
-            axis = self.boards.axes[node]
-            message = cs.ErrorStatus(axis.errors, axis.disarm_reason) if message == cs.ErrorStatus.CMD else \
-                "encoder" if message == cs.EncoderEstimates.CMD else \
-                axis.heartbeat() if message == cs.Heartbeat.CMD else self.electrics.report(node, message)
+        if isinstance(message, int):  # a cyclic or requested message by its id: what the board says now
+            message = self.electrics.message(self.boards.axes[node], message)
         if message == "encoder":
             pos, vel = self.plant.encoder_estimate(self.wheel_of[node])
             frame_id, data = cs.encode(node, cs.EncoderEstimates(pos, vel))

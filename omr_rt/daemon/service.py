@@ -26,7 +26,7 @@ import time
 from dataclasses import asdict, dataclass
 
 from ..boards.endpoints import load_endpoints
-from ..boards.preflight import Preflight, PreflightError
+from ..boards.preflight import PreflightError
 from ..boards.watch import BoardWatch
 from ..canbus.bus import open_bus
 from ..config import Config
@@ -40,6 +40,7 @@ from ..logs.logger import LogClient, background_cpus
 from ..metrics.runstats import RunStats
 from ..realtime import setup as rt
 from ..realtime.clocks import Every, LockstepClock, RealtimeClock
+from .boardcheck import check_before_arming
 from .commandlink import CommandLink
 from .cycle import EXIT_FAULT, EXIT_OK, ArmingCycle, Outcome, StopReport
 from .hardware import RX, OdriveAxes
@@ -276,32 +277,8 @@ class Daemon:
                 Outcome(EXIT_OK, f"stopped: {self.stop_requested} while disarmed")
 
     def _preflight(self, first: bool) -> str:
-        """The boards' pre-flight check before ARMING (omr_rt.boards.preflight), its lines logged. A refusal
-        with [boards] preflight = "refuse" is a PreflightError (exit 2) before the first arming, and keeps a
-        re-arming daemon disarmed; with "warn" it is a warning."""
-        cfg = self.config
-        phase = Preflight(self.hw, cfg, self.endpoints, lockstep=self.options.lockstep)
-        self.transition("PREFLIGHT", "checking the boards")
-        if not self.loop.run(phase, self.pre_run, lambda: self.stop_requested is not None):
-            return "stopped"
-        self.preflight_lines = lines = phase.lines
-        for line in lines:  # what is wrong, and the evidence of a board's last fault (before arming clears it)
-            if line.verdict in ("warn", "refuse") or (line.verdict == "info" and line.check == "errors"):
-                self.event("info" if line.verdict == "info" else "warning", f"preflight-{line.verdict}", line.text())
-        counts = {v: sum(line.verdict == v for line in lines) for v in ("ok", "warn", "refuse")}
-        self.event("info", "preflight-done", f"{counts['ok']} ok, {counts['warn']} warnings, {counts['refuse']} refused"
-                   + ("" if self.endpoints else "; the settings not read (no [boards] endpoints_json)"))
-        refused = phase.refused
-        if not refused:
-            return "ok"
-        text = f"pre-flight: {refused[0].text()}" + (f" (and {len(refused) - 1} more)" if len(refused) > 1 else "")
-        if cfg.boards.preflight == "warn":
-            self.warnings.append(text)
-            return "ok"
-        if first:
-            raise PreflightError(text)
-        self.event("warning", "arm-refused", text)
-        return "refused"
+        """The boards' pre-flight before ARMING (omr_rt.daemon.boardcheck): "ok", "refused", "stopped"."""
+        return check_before_arming(self, first)
 
     def _finish(self, reason: str) -> None:
         self.outcome = Outcome(EXIT_OK, f"stopped: {reason}")
