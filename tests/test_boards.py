@@ -106,14 +106,18 @@ def test_limits_warn_then_stop_once_each_as_the_voltage_falls():
     reports = BoardReports([0, 1])
     limits = BoardLimits(CONFIG.safety)
     seen = []
-    for volts in (24.0, 21.0, 19.5, 19.4, 17.9, 17.0, 21.0, 19.0):
-        reports[1].bus_voltage_v = volts
+    for volts in (24.0, 21.0, 19.5, 19.4, 19.3, 17.9, 17.0, 16.0, 21.0, 19.0, 19.0):
+        reports.take(1, cs.BusVoltageCurrent(volts, 1.0), 0.0)
         seen.append([(level, text.split(":")[1].strip()) for level, text in limits.check(reports)])
-    assert seen == [[], [], [("warning", "bus voltage 19.50 V below 20 V ([safety] bus_voltage_warn_v)")], [],
-                    [("stop", "bus voltage 17.90 V below 18 V ([safety] bus_voltage_stop_v)")], [], [],
+    # two samples in a row past a level: one corrupt frame is not a low battery
+    assert seen == [[], [], [], [("warning", "bus voltage 19.40 V below 20 V ([safety] bus_voltage_warn_v)")], [],
+                    [], [("stop", "bus voltage 17.00 V below 18 V ([safety] bus_voltage_stop_v)")], [], [], [],
                     [("warning", "bus voltage 19.00 V below 20 V ([safety] bus_voltage_warn_v)")]]
-    reports[0].bus_voltage_v = 15.0  # a step past both levels: the warning first, then the stop
-    assert [level for level, _ in limits.check(reports)] == ["warning", "stop"]
+    for _ in range(2):  # a step past both levels: the warning first, then the stop
+        reports.take(0, cs.BusVoltageCurrent(15.0, 1.0), 0.0)
+        levels = [level for level, _ in limits.check(reports)]
+    assert levels == ["warning", "stop"]
+    assert limits.check(reports) == []  # nothing new: nothing said
 
 
 def test_torque_shortfall_counts_samples_in_a_row():
@@ -128,6 +132,19 @@ def test_torque_shortfall_counts_samples_in_a_row():
     # 0.15 short twice, then fine (the count restarts), then 0.15, 0.3, 0.3: warn at the third in a row;
     # 0.3 three times in a row: the stop
     assert levels == [[], [], [], [], [], ["warning"], ["stop"], []]
+
+
+def test_implausible_telemetry_is_not_taken():
+    """A babbling node's random payloads on a telemetry id: not a board's report."""
+    reports, limits = BoardReports([1]), BoardLimits(CONFIG.safety)
+    for message in (cs.GetTemperature(7.3e32, 30.0), cs.GetTemperature(math.nan, 30.0), cs.BusVoltageCurrent(-3.0, 1.0),
+                    cs.BusVoltageCurrent(1e9, 1.0)):
+        reports.take(1, message, 0.0)
+    board = reports[1]
+    assert board.implausible == 4 and board.received == 0 and math.isnan(board.fet_temperature_c)
+    reports.take(1, cs.GetTemperature(40.0, 30.0), 0.0)
+    assert (board.fet_temperature_c, board.implausible, board.received) == (40.0, 4, 1)
+    assert limits.check(reports) == []
 
 
 # -- the poller -------------------------------------------------------------------------------------------

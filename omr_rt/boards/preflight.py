@@ -10,7 +10,9 @@ then it waits at most ``answer_timeout_s`` more for answers, asking again for
 what is missing, and judges (:mod:`omr_rt.boards.judge`). A board's message
 period is the median of the intervals between its frames' bus timestamps: a
 stall of the host (or of a simulator) lengthens one interval, a board set to
-10 ms lengthens them all. In lockstep the
+10 ms lengthens them all; a window whose periods would refuse is measured
+again, up to :data:`MEASUREMENTS` windows (a stall as long as the window is
+not a board's setting; a setting fails every time). In lockstep the
 boards send on the host's torques only: periods and bus load are not
 measured. The lines are in ``lines``; ``refused`` are those that stop arming.
 """
@@ -28,6 +30,7 @@ from . import judge
 from .board_settings import judge_settings, paths_to_read
 
 ASK_AGAIN_S = 0.2
+MEASUREMENTS = 3
 ASKED = (cs.GetVersion.CMD, cs.ErrorStatus.CMD, cs.BusVoltageCurrent.CMD, cs.GetTemperature.CMD)
 
 
@@ -52,6 +55,7 @@ class Preflight:
         self._last_ask = -math.inf
         self._tap = None
         self.window_end = None  # (t, now, encoder counts, heartbeat counts, bits) when the window closed
+        self.measurements = 0  # windows measured
         self.stamps = {(n, cmd): [] for n in hw.node_ids for cmd in (cs.EncoderEstimates.CMD, cs.Heartbeat.CMD)}
 
     @property
@@ -66,20 +70,32 @@ class Preflight:
             self._tap, hw.tap = hw.tap, self._counting_tap
             for board in hw.reports:
                 board.versions.clear(), board.sdo.clear()
-            self.t0, self.now0 = t, now
-            self.counts0 = hw.encoder_counts()
-            self.heartbeats0 = tuple(a.heartbeat_count for a in hw.feedback)
+            self._open_window(t, now)
         if t - self._last_ask >= ASK_AGAIN_S and t < self.t0 + self.window_s + self.answer_timeout_s:
             self._ask(first=tick == 0)
             self._last_ask = t
         if t - self.t0 >= self.window_s and self.window_end is None:
             self.window_end = (t, now, hw.encoder_counts(), tuple(a.heartbeat_count for a in hw.feedback),
                                self.bits)
+            self.measurements += 1
+            if self.measurements < MEASUREMENTS and self._periods_refused():
+                self._open_window(t, now)  # once more: a stall, or the board's setting?
         waited = t - self.t0 >= self.window_s + self.answer_timeout_s
         if self.window_end is not None and (waited or not self._missing()):
             hw.tap, self._tap = self._tap, None
             self.lines = self._judge()
             self.over = True
+
+    def _open_window(self, t: float, now: float) -> None:
+        hw = self.hw
+        self.t0, self.now0, self.window_end, self.bits = t, now, None, 0
+        self.counts0 = hw.encoder_counts()
+        self.heartbeats0 = tuple(a.heartbeat_count for a in hw.feedback)
+        for stamps in self.stamps.values():
+            stamps.clear()
+
+    def _periods_refused(self) -> bool:
+        return any(line.verdict == "refuse" for line in self._period_lines())
 
     def after(self, tick: int, next_tick: int, lateness_s: float, compute_s: float, missed: int) -> None:
         """Nothing after the tick: the phase's frames go out in ``tick`` (the component's sends)."""
@@ -147,6 +163,7 @@ class Preflight:
         span = now1 - self.now0
         measured = not self.lockstep and span > 0
         lines = []
+        periods = self._period_lines()
         for k, (axis, board) in enumerate(zip(hw.feedback, hw.reports)):
             node = axis.node_id
             heartbeats = heartbeats1[k] - self.heartbeats0[k]
@@ -154,14 +171,7 @@ class Preflight:
             version = board.versions[0][0] if board.versions else None
             lines += judge.firmware(node, version)
             lines += judge.errors(node, board.active_errors, board.disarm_reason)
-            estimates = counts1[k] - self.counts0[k]
-            lines += judge.encoder_period(node, self.period(node, cs.EncoderEstimates.CMD, estimates, span)
-                                          if measured else None,
-                                          cfg.boards.encoder_period_s, cfg.daemon.max_encoder_age_s,
-                                          cfg.daemon.max_encoder_loss)
-            hb_measured = measured and span >= 2 * cfg.boards.heartbeat_period_s
-            lines += judge.heartbeat_period(node, self.period(node, cs.Heartbeat.CMD, heartbeats, span) if hb_measured
-                                            else None, cfg.boards.heartbeat_period_s, cfg.daemon.heartbeat_timeout_s)
+            lines += [line for line in periods if line.node == node]
             lines += judge.telemetry(node, board, cfg.safety)
             if axis.axis_state == cs.AxisState.CLOSED_LOOP_CONTROL:
                 lines.append(judge.Line(node, "state", "CLOSED_LOOP_CONTROL", "warn",
@@ -174,6 +184,25 @@ class Preflight:
             lines.append(judge.Line(None, "settings", "not read", "info",
                                     "no [boards] endpoints_json: the watchdog, the velocity limiter and the limits "
                                     "are not checked"))
+        return lines
+
+    def _period_lines(self) -> list[judge.Line]:
+        """The encoder and heartbeat periods of the window just closed, judged."""
+        hw, cfg = self.hw, self.config
+        _, now1, counts1, heartbeats1, _ = self.window_end
+        span = now1 - self.now0
+        measured = not self.lockstep and span > 0
+        hb_measured = measured and span >= 2 * cfg.boards.heartbeat_period_s
+        lines = []
+        for k, axis in enumerate(hw.feedback):
+            node = axis.node_id
+            estimates, heartbeats = counts1[k] - self.counts0[k], heartbeats1[k] - self.heartbeats0[k]
+            lines += judge.encoder_period(node, self.period(node, cs.EncoderEstimates.CMD, estimates, span)
+                                          if measured else None, cfg.boards.encoder_period_s,
+                                          cfg.daemon.max_encoder_age_s, cfg.daemon.max_encoder_loss)
+            lines += judge.heartbeat_period(node, self.period(node, cs.Heartbeat.CMD, heartbeats, span)
+                                            if hb_measured else None, cfg.boards.heartbeat_period_s,
+                                            cfg.daemon.heartbeat_timeout_s)
         return lines
 
     def _settings(self, node: int, board, version) -> list[judge.Line]:

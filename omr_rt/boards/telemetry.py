@@ -4,17 +4,23 @@ The hardware component (:mod:`omr_rt.daemon.hardware`) hands every decoded
 frame that is not a heartbeat or an encoder estimate to
 :meth:`BoardReports.take`; everything else only reads. Times are the
 hardware's clock [s]; values in the boards' units (V, A, deg C, N m at the
-motor, W). Real-time safe: a few attribute stores per frame.
+motor, W). A value no board can report (not finite, or outside
+:data:`PLAUSIBLE`: a corrupt frame, a babbling node) is counted in
+``implausible`` and not kept. Real-time safe: a few attribute stores per frame.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 from ..canbus import cansimple as cs
 
 NAN = math.nan
+# what an ODrive board can report at all, per message (its two values): beyond is a corrupt frame
+PLAUSIBLE = {cs.BusVoltageCurrent: ((0.0, 100.0), (-500.0, 500.0)), cs.GetTemperature: ((-60.0, 250.0), (-60.0, 250.0)),
+             cs.GetIq: ((-1000.0, 1000.0), (-1000.0, 1000.0)), cs.GetTorques: ((-1000.0, 1000.0), (-1000.0, 1000.0)),
+             cs.GetPowers: ((-1e5, 1e5), (-1e5, 1e5))}
 
 
 @dataclass
@@ -35,7 +41,8 @@ class BoardTelemetry:
     active_errors: int = -1
     disarm_reason: int = -1
     received: int = 0  # telemetry frames taken
-    torque_samples: int = 0  # Get_Torques taken (the shortfall check counts samples)
+    implausible: int = 0  # telemetry frames not taken: values no board reports
+    samples: dict = field(default_factory=dict)  # message class -> frames of it taken (the limits count samples)
     updated: float = -math.inf  # time of the last one
     # answers to requests: Get_Version (all of them: two answers to one request are two boards)
     versions: list = field(default_factory=list)
@@ -69,6 +76,13 @@ class BoardReports:
         if kind is cs.TxSdo:
             board.sdo[message.endpoint_id] = (message.value, now)
             return
+        bounds = PLAUSIBLE.get(kind)
+        if bounds is not None:
+            (lo0, hi0), (lo1, hi1) = bounds
+            a, b = (getattr(message, f.name) for f in fields(message))
+            if not (lo0 <= a <= hi0 and lo1 <= b <= hi1):  # NaN fails too
+                board.implausible += 1
+                return
         if kind is cs.BusVoltageCurrent:
             board.bus_voltage_v, board.bus_current_a = message.bus_voltage_v, message.bus_current_a
         elif kind is cs.GetTemperature:
@@ -77,7 +91,6 @@ class BoardReports:
             board.iq_setpoint_a, board.iq_measured_a = message.iq_setpoint_a, message.iq_measured_a
         elif kind is cs.GetTorques:
             board.torque_target_nm, board.torque_estimate_nm = message.torque_target_nm, message.torque_estimate_nm
-            board.torque_samples += 1
         elif kind is cs.GetPowers:
             board.electrical_power_w, board.mechanical_power_w = (message.electrical_power_w,
                                                                   message.mechanical_power_w)
@@ -86,6 +99,7 @@ class BoardReports:
         else:
             return  # host -> board commands seen on the bus
         board.received += 1
+        board.samples[kind] = board.samples.get(kind, 0) + 1
         board.updated = now
 
     def __getitem__(self, node: int) -> BoardTelemetry:
