@@ -298,3 +298,17 @@ def test_every_measured_period_gets_one_verdict(measured, expected, limit, loss)
     """No measurement (zero, two boards' frames at one instant, none at all) makes the judging raise."""
     for lines in (judge.encoder_period(0, measured, expected, limit, loss), judge.heartbeat_period(0, measured, expected, limit)):
         assert len(lines) == 1 and lines[0].verdict in judge.VERDICTS
+
+
+def test_a_boards_log_record_names_each_value_as_the_reports_do():
+    from omr_rt.boards.telemetry import TELEMETRY_FIELDS
+    from omr_rt.logs.layout import board_message
+
+    board = BoardReports([2])[2]
+    for k, name in enumerate(TELEMETRY_FIELDS[:-2]):
+        setattr(board, name, float(k + 1))
+    board.active_errors, board.disarm_reason = cs.AxisError.DC_BUS_UNDER_VOLTAGE, 0
+    message = board_message(1.5, 2, tuple(board.values().values()))
+    assert {name: message[name] for name in TELEMETRY_FIELDS} == board.values()
+    assert (message["errors"], message["disarm"], message["node"], message["t"]) == ("DC_BUS_UNDER_VOLTAGE", "NONE", 2, 1.5)
+    assert board_message(0.0, 0, tuple(BoardReports([0])[0].values().values()))["bus_voltage_v"] is None  # NaN: null

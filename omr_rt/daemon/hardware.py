@@ -7,6 +7,12 @@ and axis errors; ``write`` sends one Set_Input_Torque per axis. Start-up and
 stop follow ODrive's own ROS 2 plugin: Clear_Errors, closed loop, torque mode;
 zero torque and IDLE at the end.
 
+Positions, speeds and torques turn sign for a motor mounted the other way
+round (``[can] wheel_directions``). Every other frame a board sends
+(telemetry, Get_Error, Get_Version, TxSdo answers) goes into ``reports``
+(:class:`~omr_rt.boards.telemetry.BoardReports`); ``request`` asks one node
+for one message by RTR.
+
 The component owns its state and reports health: ``feedback`` (one
 :class:`AxisFeedback` per wheel, updated here, only read elsewhere),
 ``missing_heartbeats()``, ``armed()``, ``encoder_counts()`` and the frame
