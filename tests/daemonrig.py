@@ -22,9 +22,10 @@ BASE = (ROOT / "config" / "omr.toml").read_text()
 # tens of milliseconds, which the defaults would rightly call a fault.
 TOLERANT = {"daemon": {"max_encoder_age_s": 0.2, "heartbeat_timeout_s": 1.0},
             "firmware_sim": {"watchdog_timeout_s": 0.5},
-            # the daemon's pre-flight measures the encoder period (50 estimates), not the heartbeat's:
-            # tests that time a fault from the simulator's start keep their running time before it
-            "boards": {"preflight_window_s": 0.05}}
+            # the daemon's pre-flight measures the encoder period over 50 ms, not the heartbeat's (tests
+            # that time a fault from the simulator's start keep their running time before it), and a
+            # simulator starved for longer by the machine's load is a warning, not a refusal
+            "boards": {"preflight_window_s": 0.05, "preflight": "warn"}}
 
 
 def _merge(into: dict, table: dict) -> dict:

@@ -84,7 +84,7 @@ def test_a_wrong_node_id_is_named_both_ways(tmp_path, channel):
 
 
 def test_the_daemon_refuses_to_arm_and_arms_nothing(tmp_path, channel):
-    config = write_config(tmp_path, WITH_ENDPOINTS)
+    config = write_config(tmp_path, WITH_ENDPOINTS + 'preflight = "refuse"\n')  # the default (the rig warns)
     log = tmp_path / "refused.mcap"
     sim = ProcessSim(channel, config, extra=["--fault", "watchdog-off:node=2"])
     code, summary, err = finish(start_daemon(channel, config, "--duration", 5, log=log))
