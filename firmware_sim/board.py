@@ -141,6 +141,7 @@ class Boards:
     state_changed: set = field(default_factory=set)  # nodes whose heartbeat changed since asked
     torque_seen: set = field(default_factory=set)  # nodes that sent Set_Input_Torque since asked
     sdo_writes: int = 0
+    settings_version: int = 0  # counts changes of any board's settings (the cyclic schedule is kept until one)
 
     @classmethod
     def create(cls, node_ids, torque_limit_nm: float, watchdog_timeout_s: float) -> "Boards":
@@ -156,6 +157,7 @@ class Boards:
                      saved=old.saved, version=old.version)
         self.axes[node] = fresh
         self.state_changed.add(node)
+        self.settings_version += 1
         return fresh
 
     def handle(self, arbitration_id: int, data: bytes, is_rtr: bool, is_error: bool, now: float):
@@ -204,6 +206,7 @@ class Boards:
         if message.opcode == cs.SdoOpcode.WRITE and path in sim_settings.WRITABLE and len(message.value) >= 1:
             axis.settings[path] = sim_settings.coerce(path, endpoint.unpack(message.value.ljust(4, b"\0")))
             self.sdo_writes += 1
+            self.settings_version += 1
         else:
             self.counters.invalid += 1
         return []

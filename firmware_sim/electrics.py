@@ -53,6 +53,17 @@ class Electrics:
                        for n in node_ids}
         self.bus_voltage_v = power.supply_voltage_v
         self.energy_j = 0.0  # drawn from the supply so far
+        self._decay = (None, 1.0, 1.0)  # (step, motor, FET): exp(-step / tau) of the first-order models
+        # the faults that act here, if any: without, no per-step questions to the injector
+        self.faulted = any(f.kind in ("undervoltage", "overtemp", "torque-limit") for f in injector.faults)
+
+    def _decays(self, dt: float) -> tuple[float, float]:
+        """exp(-dt / tau) for the motor's and the FETs' thermal models; the step rarely changes."""
+        if self._decay[0] != dt:
+            p = self.power
+            self._decay = (dt, math.exp(-dt / p.motor_thermal_time_constant_s),
+                           math.exp(-dt / p.fet_thermal_time_constant_s))
+        return self._decay[1], self._decay[2]
 
     def motor_torques(self, boards, plant, now: float) -> list[float]:
         """The torques the motors deliver now, per wheel (the plant's order) [N m at the motor]."""
@@ -65,7 +76,7 @@ class Electrics:
                 v, limit = plant.motor_speed(wheel), s["axis0.controller.config.vel_limit"]
                 gain = s["axis0.controller.config.vel_gain"]
                 target = min(max(target, (-limit - v) * gain), (limit - v) * gain)
-            weak = self.injector.torque_limit(node, now)
+            weak = self.injector.torque_limit(node, now) if self.faulted else None
             delivered = target if weak is None else max(-weak, min(weak, target))
             physics = self.boards[node]
             physics.torque_target_nm, physics.torque_estimate_nm = target, delivered
@@ -77,21 +88,22 @@ class Electrics:
         plant.advance(self.motor_torques(boards, plant, now), duration_s)
         p = self.power
         total = 0.0
+        speeds = plant.wheel_speeds()  # rad/s at the wheels: once per step, the motors' from them
+        motor_decay, fet_decay = self._decays(duration_s)
         for node, physics in self.boards.items():
-            torque = physics.torque_estimate_nm
+            torque, wheel = physics.torque_estimate_nm, self.wheel_of[node]
             physics.iq_a = iq = torque / p.torque_constant_nm_per_a
-            physics.mechanical_power_w = torque * plant.motor_speed(self.wheel_of[node]) * cs.TWO_PI
+            physics.mechanical_power_w = torque * plant.units[wheel].motor_turns(speeds[wheel]) * cs.TWO_PI
             copper, fet = iq * iq * p.phase_resistance_ohm, iq * iq * p.fet_resistance_ohm
             physics.electrical_power_w = physics.mechanical_power_w + copper
             total += physics.electrical_power_w + fet
-            heating = self.injector.extra_heating(node, now)
-            motor = _first_order(physics.motor_temperature_c, p.ambient_c + p.motor_thermal_resistance_c_per_w * copper,
-                                 p.motor_thermal_time_constant_s, duration_s)
-            physics.motor_temperature_c = motor + heating * duration_s
-            physics.fet_temperature_c = _first_order(physics.fet_temperature_c,
-                                                     p.ambient_c + p.fet_thermal_resistance_c_per_w * fet,
-                                                     p.fet_thermal_time_constant_s, duration_s)
-        supply = self.injector.supply_voltage(p.supply_voltage_v, now)
+            heating = self.injector.extra_heating(node, now) if self.faulted else 0.0
+            target = p.ambient_c + p.motor_thermal_resistance_c_per_w * copper
+            physics.motor_temperature_c = target + (physics.motor_temperature_c - target) * motor_decay \
+                + heating * duration_s
+            target = p.ambient_c + p.fet_thermal_resistance_c_per_w * fet
+            physics.fet_temperature_c = target + (physics.fet_temperature_c - target) * fet_decay
+        supply = self.injector.supply_voltage(p.supply_voltage_v, now) if self.faulted else p.supply_voltage_v
         discriminant = supply * supply - 4.0 * p.source_resistance_ohm * total
         self.bus_voltage_v = vbus = (supply + math.sqrt(discriminant)) / 2 if discriminant > 0 else supply / 2
         for physics in self.boards.values():
@@ -140,8 +152,6 @@ class Electrics:
         raise ValueError(f"not a telemetry message: 0x{cmd:02X}")
 
 
-def _first_order(value: float, target: float, tau_s: float, dt: float) -> float:
-    return target + (value - target) * math.exp(-dt / tau_s)
 
 
 def equip(config, boards, injector) -> tuple[dict, Electrics]:
@@ -154,5 +164,6 @@ def equip(config, boards, injector) -> tuple[dict, Electrics]:
         axis.settings, axis.version = initial_settings(config, node), version
         axis.saved = dict(axis.settings)
     injector.misconfigure(boards)
+    boards.settings_version += 1
     wheel_of = {node: wheel for wheel, node in enumerate(sim.wheel_nodes or config.can.node_ids)}
     return wheel_of, Electrics(sim.power, tuple(config.can.node_ids), wheel_of, injector)
