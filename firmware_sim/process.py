@@ -30,9 +30,11 @@ from omr_rt.control.model import RobotModel
 from omr_rt.realtime.clocks import LockstepClock, RealtimeClock
 from omr_rt.realtime import setup as rt
 
-from .board import Axis, Boards
+from . import cyclic
+from .board import Boards
+from .electrics import equip
 from .faults import FaultInjector
-from .plant import Plant
+from .plant import Plant, plant_units
 
 FIRMWARE_TICK_S = 0.001
 SEND_ERROR_LEASE_S = 0.05  # injected send errors last this long unless renewed: they end with the simulator
@@ -48,8 +50,10 @@ class Simulator:
         sim = config.firmware_sim
         self.node_ids = tuple(config.can.node_ids)
         self.boards = Boards.create(self.node_ids, sim.torque_limit_nm, sim.watchdog_timeout_s)
-        units = cs.WheelUnits(config.can.gear_ratio)
-        self.plant = Plant(RobotModel.from_config(config.plant_robot()), units, sim,
+        # the boards' settings, versions, wiring and misconfigurations, and the physics of what they measure
+        self.wheel_of, self.electrics = equip(config, self.boards, self.injector)
+        self.plant = Plant(RobotModel.from_config(config.plant_robot()),
+                           plant_units(config.can.gear_ratio, sim.motor_directions), sim,
                            config.simulation.initial_pose, config.simulation.initial_velocity)
         self.send_errors = 0
         self.stopping = False
@@ -88,8 +92,10 @@ class Simulator:
     def send(self, node: int, message) -> None:
         if self.injector.silent(node, self.now):
             return  # stalled or rebooting: the node sends nothing
+        if isinstance(message, int):  # a cyclic or requested message by its id: what the board says now
+            message = self.electrics.message(self.boards.axes[node], message)
         if message == "encoder":
-            pos, vel = self.plant.encoder_estimate(self.node_ids.index(node))
+            pos, vel = self.plant.encoder_estimate(self.wheel_of[node])
             frame_id, data = cs.encode(node, cs.EncoderEstimates(pos, vel))
             for offset in self.injector.spoofs(node, self.now):  # a second board with this node id
                 self.send_raw(frame_id, cs.EncoderEstimates(pos + offset, vel).encode())
@@ -113,8 +119,7 @@ class Simulator:
                 if kind == "axis-error":
                     self.boards.axes[n].disarm(code)
                 else:  # reboot: power lost; the silence is injector.silent()
-                    self.boards.axes[n] = Axis(n, self.boards.axes[n].torque_limit_nm,
-                                               self.boards.axes[n].watchdog_timeout_s)
+                    self.boards.reboot(n)
                 self.boards.state_changed.add(n)
         for node in injector.reboot_ends(now):
             self.send_heartbeats(self.node_ids if node is None else (node,))  # booted: IDLE
@@ -132,6 +137,8 @@ class Simulator:
         for node, answer in self.boards.handle(msg.arbitration_id | (0x800 if msg.is_extended_id else 0),
                                                bytes(msg.data), msg.is_remote_frame, msg.is_error_frame, now):
             self.send(node, answer)
+            if answer != "encoder" and self.injector.duplicated(node, now):
+                self.send(node, answer)  # a second board with this node id answers too
 
     def send_heartbeats(self, nodes) -> None:
         for node in nodes:
@@ -161,10 +168,6 @@ class Simulator:
             boards.state_changed.clear()
             self.send_heartbeats(changed)
 
-    def _every(self, period_s: float, step_s: float) -> int:
-        """A cyclic message's period in ticks; 0: not sent."""
-        return max(1, round(period_s / step_s)) if period_s else 0
-
     def run(self, lockstep: bool = False, duration_s: float | None = None) -> None:
         """Until ``stopping`` is set, or ``duration_s`` of simulated time."""
         boards = self.boards
@@ -174,14 +177,11 @@ class Simulator:
             step = sim.lockstep_step_s
             clock = LockstepClock(step, ready=lambda: len(boards.torque_seen) == len(self.node_ids),
                                   pump=self._pump, stop=stop)
-            encoder_every = 1
         else:
             step = FIRMWARE_TICK_S
             # the boards' own clock: it ticks its 1 ms by their crystal, drifting against the host's
             clock = RealtimeClock(step * (1.0 + sim.clock_drift_ppm * 1e-6), spin_s=sim.spin_s, stop=stop,
                                   align=sim.phase_s is not None, phase_s=sim.phase_s or 0.0)
-            encoder_every = self._every(self.config.boards.encoder_period_s, step)
-        heartbeat_every = self._every(self.config.boards.heartbeat_period_s, step)
         self.warnings = [] if lockstep else rt.set_up(1000, sim.cpu_affinity, False, sim.sched_fifo_priority)
         self.send_heartbeats(self.node_ids)
         clock.start()
@@ -195,26 +195,27 @@ class Simulator:
             else:
                 self._drain(clock.time_of(tick))
                 target = tick
-            self._advance(simulated, target, step, encoder_every, heartbeat_every, report_at_once=lockstep)
+            self._advance(simulated, target, step, report_at_once=lockstep)
             simulated = target
             tick, _ = clock.advance(tick, time.monotonic())
         self.flush()
 
-    def _advance(self, start: int, end: int, step: float, encoder_every: int, heartbeat_every: int,
-                 report_at_once: bool) -> None:
+    def _advance(self, start: int, end: int, step: float, report_at_once: bool) -> None:
         """The plant from tick ``start`` to ``end``, then what is due at ``end``, sent in one batch."""
         elapsed = end - start
-        if elapsed > 0:
-            self.plant.advance(self.boards.motor_torques(), elapsed * step)
+        if elapsed > 0:  # the plant with the torques the motors deliver, and what the boards measure
+            self.electrics.step(self.boards, self.plant, elapsed * step, end * step)
         self.now = now = end * step
         self.apply_faults(now, max(elapsed, 1) * step)
         fired = self.boards.run_watchdogs(now)
         if report_at_once:
             self.boards.state_changed.difference_update(fired)
-        crossed = range(start + 1, end + 1)
-        if encoder_every and any(k % encoder_every == 0 for k in crossed):
-            self.send_encoders()
-        if (report_at_once and fired) or (heartbeat_every and any(k % heartbeat_every == 0 for k in crossed)):
+        # each board's cyclic messages at its own rates (its settings: the [boards] periods unless a
+        # misconfiguration or a setup changed them)
+        due = cyclic.due(self.boards, start, end, step, lockstep=report_at_once)
+        for node, cmd in due:
+            self.send(node, cmd)
+        if report_at_once and fired and not any(cmd == cs.Heartbeat.CMD for _, cmd in due):
             self.send_heartbeats(self.node_ids)
         self.flush()
 
@@ -228,5 +229,8 @@ class Simulator:
             "axis_errors": {str(n): a.errors for n, a in self.boards.axes.items()},
             "faults": [f.describe() for f in self.injector.faults],
             "warnings": self.warnings,
+            "bus_voltage_v": round(self.electrics.bus_voltage_v, 3),
+            "energy_j": round(self.electrics.energy_j, 3),
+            "sdo_writes": self.boards.sdo_writes,
             "fault_actions": {k: v for k, v in self.injector.counts.items() if v},
         }

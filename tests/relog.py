@@ -6,9 +6,9 @@ from __future__ import annotations
 import json
 
 from omr_rt.canbus.frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_RTR
-from omr_rt.logs.layout import (COMMANDS_TOPIC, EVENTS_TOPIC, FRAME_COUNTS_METADATA, RX_TOPIC, STATE_TOPIC,
-                                TIMING_TOPIC, TX_TOPIC, command_record, event_record, frames_received, frames_sent,
-                                state_record, timing_record)
+from omr_rt.logs.layout import (BOARD_FIELDS, BOARDS_TOPIC, COMMANDS_TOPIC, EVENTS_TOPIC, FRAME_COUNTS_METADATA,
+                                RX_TOPIC, STATE_TOPIC, TIMING_TOPIC, TX_TOPIC, board_record, command_record,
+                                event_record, frames_received, frames_sent, state_record, timing_record)
 from omr_rt.logs.logger import write_records
 from omr_rt.logs.reader import McapLog
 from omr_rt.logs.writer import LogWriter
@@ -62,6 +62,10 @@ def relog(src, dst, encoding: str) -> None:
         elif topic == COMMANDS_TOPIC:
             entry = json.dumps({"wall_ns": ns, "source": m["source"], "command": m["command"], "answer": m["answer"]})
             write_records(writer, [command_record(m["t"], entry.encode())])
+        elif topic == BOARDS_TOPIC:
+            values = tuple(float("nan") if m[n] is None else m[n] for n, _ in BOARD_FIELDS)
+            write_records(writer, [board_record(ns, m["t"], m["node"], values + (m["active_errors"],
+                                                                                 m["disarm_reason"]))])
     if batch:
         flush_batch()
     for name, data in log.metadata.items():  # what came after the messages: the run's summary

@@ -10,7 +10,7 @@ from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 
 from omr_rt.canbus.frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_RTR
 from omr_rt.logs import cdr
-from omr_rt.logs.layout import CHANNELS, frame_message
+from omr_rt.logs.layout import BOARD_FIELDS, CHANNELS, frame_message
 
 # two frames, written out by hand: XCDR1 little-endian, fields aligned from after the 4-byte header
 FRAMES_TABLE = (
@@ -135,3 +135,23 @@ def test_nan_survives_where_json_writes_null():
 def test_unknown_field_type_is_refused():
     with pytest.raises(KeyError):
         cdr.fixed_codec("x/msg/Y", (("a", "float128", 1),))
+
+
+@settings(max_examples=200, deadline=None)
+@given(finite, st.integers(0, 63), st.lists(st.one_of(st.none(), finite), min_size=10, max_size=10),
+       st.integers(-1, (1 << 32) - 1), st.integers(-1, (1 << 32) - 1))
+def test_board_telemetry_round_trips_with_its_nulls_and_error_names(t, node, numbers, active, disarm):
+    """/omr/boards: a null (not yet reported) travels as NaN and reads back as null; the error names
+    are decoded from the bits, as the JSON encoding writes them."""
+    from omr_rt.logs.layout import board_message
+
+    message = board_message(t, node, tuple(math.nan if v is None else v for v in numbers) + (active, disarm))
+    assert [message[n] for n, _ in BOARD_FIELDS] == numbers
+    codec = cdr.CODECS["/omr/boards"]
+    data = codec.encode(message)
+    assert codec.decode(memoryview(data)) == message
+    decoder, _ = ros2(codec)
+    theirs = as_dict(decoder(data))
+    assert theirs["active_errors"] == active and theirs["node"] == node
+    assert [None if math.isnan(theirs[n]) else theirs[n] for n, _ in BOARD_FIELDS] == numbers
+    assert len(data) == 4 + 8 + 4 + 4 + 10 * 8 + 2 * 8  # t, node (+4 pad to the first float64), numbers, bits

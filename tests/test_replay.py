@@ -63,8 +63,8 @@ def test_report_has_the_keys_and_values_of_run_json(either_log, cli):
     # 3 s of the daisy, then the controlled stop's ticks
     assert replayed["ticks"] == run_summary["ticks"] > 3000 and replayed["finished"] is True
     assert replayed["frames_by_id"]["tx"]["0x00E"] == run_summary["ticks"] + 1  # every tick + the zero at the end
-    assert [e["event"] for e in replayed["events"]] == ["commands", "starting", "arming", "running", "stopping",
-                                                        "stopped"]
+    assert [e["event"] for e in replayed["events"]] == ["commands", "starting", "preflight", "preflight-done", "arming",
+                                                        "running", "stopping", "stopped"]
 
 
 def test_rerun_with_the_same_config_reproduces_the_torques(either_log):
@@ -262,6 +262,7 @@ def test_the_mcap_librarys_own_decoders_read_every_message(lockstep_log):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
+    from omr_rt.logs.cdr import LEFT_OUT
     from omr_rt.logs.reader import McapLog
 
     ours = list(McapLog(lockstep_log[0]).messages())
@@ -280,7 +281,11 @@ def test_the_mcap_librarys_own_decoders_read_every_message(lockstep_log):
             else:
                 topic, ns, mine = next(others)
                 assert (channel.topic, message.log_time) == (topic, ns)
-                assert {k: getattr(value, k) for k in value.__slots__} == mine
+                theirs = {k: getattr(value, k) for k in value.__slots__}
+                if topic == "/omr/boards":  # null is NaN on the wire; the error names are decoded from the bits
+                    theirs = {k: None if v != v else v for k, v in theirs.items()}
+                    mine = {k: v for k, v in mine.items() if k not in LEFT_OUT[topic]}
+                assert theirs == mine
     assert decoded > 10000 and next(frames, None) is None and next(others, None) is None
 
 
@@ -291,6 +296,7 @@ FOXGLOVE = ROOT / "tests" / "foxglove"
 def test_foxglove_decodes_every_message(either_log):
     """Foxglove's own reader and decoders (@mcap/core, @foxglove/rosmsg2-serialization, run by node)
     read every message of the file, in either encoding, to the values our reader gives."""
+    from omr_rt.logs.cdr import LEFT_OUT
     from omr_rt.logs.reader import McapLog
 
     assert (FOXGLOVE / "node_modules" / "@mcap" / "core").is_dir(), "run make tools (npm install in tests/foxglove)"
@@ -301,7 +307,10 @@ def test_foxglove_decodes_every_message(either_log):
     for line in out.stdout.splitlines():
         topic, _, value = json.loads(line)
         theirs.setdefault(topic, []).extend(value["frames"] if "frames" in value else [value])  # a CDR batch
-    for topic, _, value in McapLog(either_log[0]).messages():
+    log = McapLog(either_log[0])
+    for topic, _, value in log.messages():
+        if topic == "/omr/boards" and log.encodings[topic] == "cdr":  # null is NaN on the wire (JSON.stringify's null); names from the bits
+            value = {k: v for k, v in value.items() if k not in LEFT_OUT[topic]}
         ours.setdefault(topic, []).append(value)
     assert theirs.keys() == ours.keys() and sum(map(len, ours.values())) > 20000
     def number(v):  # JavaScript has one number type: 0.0 comes back as 0

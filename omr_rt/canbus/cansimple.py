@@ -22,41 +22,12 @@ from typing import ClassVar
 
 from ..errors import ProtocolError
 
-# -- numbers of the protocol ---------------------------------------------------
-
-
-class AxisState:
-    UNDEFINED = 0
-    IDLE = 1
-    FULL_CALIBRATION_SEQUENCE = 3
-    CLOSED_LOOP_CONTROL = 8
-
-
-class ControlMode:
-    VOLTAGE = 0
-    TORQUE_CONTROL = 1
-    VELOCITY = 2
-    POSITION = 3
-
-
-class InputMode:
-    INACTIVE = 0
-    PASSTHROUGH = 1
-    VEL_RAMP = 2
-    TORQUE_RAMP = 6
-
-
-class ProcedureResult:
-    SUCCESS = 0
-    BUSY = 1
-    CANCELLED = 2
-    DISARMED = 3
-
-
-class AxisError:
-    DC_BUS_UNDER_VOLTAGE = 0x200
-    WATCHDOG_TIMER_EXPIRED = 0x01000000
-    ESTOP_REQUESTED = 0x02000000
+# the board telemetry, version and endpoint access (board_messages) and the enums with their names
+# (odrive_enums) are re-exported here, where callers look for every message and number
+from .board_messages import (BusVoltageCurrent, GetIq, GetPowers, GetTemperature, GetTorques,  # noqa: F401
+                             GetVersion, RxSdo, TxSdo)
+from .odrive_enums import (AxisError, AxisState, ControlMode, InputMode, ProcedureResult,  # noqa: F401
+                           RebootAction, SdoOpcode)
 
 
 def arbitration_id(node_id: int, cmd_id: int) -> int:
@@ -232,8 +203,11 @@ class ClearErrors:
         return cls(_U8.unpack_from(data)[0] if data else 0)
 
 
-MESSAGES = {cls.CMD: cls for cls in (Heartbeat, Estop, ErrorStatus, SetAxisState, EncoderEstimates,
-                                     SetControllerMode, SetInputTorque, Reboot, ClearErrors)}
+MESSAGES = {cls.CMD: cls for cls in (GetVersion, Heartbeat, Estop, ErrorStatus, RxSdo, TxSdo, SetAxisState,
+                                     EncoderEstimates, SetControllerMode, SetInputTorque, GetIq, GetTemperature,
+                                     Reboot, BusVoltageCurrent, ClearErrors, GetTorques, GetPowers)}
+# what the boards tell beyond heartbeats and estimates (cyclic or RTR), by command id
+TELEMETRY = (ErrorStatus, GetIq, GetTemperature, BusVoltageCurrent, GetTorques, GetPowers)
 MIN_PAYLOAD = {cmd: (0 if cls is ClearErrors else cls.SIZE) for cmd, cls in MESSAGES.items()}
 
 
@@ -261,24 +235,31 @@ TWO_PI = 2.0 * math.pi
 
 @dataclass(frozen=True)
 class WheelUnits:
-    """Motor units on the wire <-> wheel units inside (rad, rad/s, N m).
+    """Motor units on the wire <-> wheel units inside (rad, rad/s, N m) for one wheel.
 
-    ``gear_ratio`` is motor turns per wheel turn. Real-time safe.
+    ``gear_ratio`` is motor turns per wheel turn; ``direction`` -1 for a motor
+    mounted the other way round ([can] wheel_directions). Real-time safe.
     """
 
     gear_ratio: float = 1.0
+    direction: int = 1
 
     def wheel_angle(self, pos_rev: float) -> float:
-        return pos_rev * TWO_PI / self.gear_ratio
+        return self.direction * pos_rev * TWO_PI / self.gear_ratio
 
     def wheel_speed(self, vel_rev_s: float) -> float:
-        return vel_rev_s * TWO_PI / self.gear_ratio
+        return self.direction * vel_rev_s * TWO_PI / self.gear_ratio
 
     def motor_turns(self, wheel_angle_rad: float) -> float:
-        return wheel_angle_rad * self.gear_ratio / TWO_PI
+        return self.direction * wheel_angle_rad * self.gear_ratio / TWO_PI
 
     def motor_torque(self, wheel_torque_nm: float) -> float:
-        return wheel_torque_nm / self.gear_ratio
+        return self.direction * wheel_torque_nm / self.gear_ratio
 
     def wheel_torque(self, motor_torque_nm: float) -> float:
-        return motor_torque_nm * self.gear_ratio
+        return self.direction * motor_torque_nm * self.gear_ratio
+
+
+def wheel_units(gear_ratio: float, directions) -> tuple[WheelUnits, ...]:
+    """Per wheel, in wheel order."""
+    return tuple(WheelUnits(gear_ratio, d) for d in directions)

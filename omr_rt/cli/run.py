@@ -83,4 +83,6 @@ def run(args) -> int:
         print_json(summary)
     else:
         print(format_run(summary))
+    if summary["state"] == "REFUSED":  # the pre-flight's failing line, as every refusal: one line on stderr
+        print(f"omr-rt: error: {summary['exit_reason']}", file=sys.stderr)
     return summary["exit_code"]

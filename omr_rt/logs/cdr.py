@@ -15,6 +15,8 @@ it has a codec):
                 tau_lv, f and a are left out: ``replay --rerun`` recomputes them.
   /omr/timing   tick, wake_latency_us, compute_us, missed, data_age_us
   /omr/events, /omr/commands   float64 t and strings
+  /omr/boards   t, node, the telemetry as float64 (NaN until reported: JSON's null), the error bits
+                as int64; their names (``errors``, ``disarm``) are left out and decoded from the bits
   /can/rx, /can/tx   :data:`FRAMES`, the frames of one tick in one message
                 (each with its float64 bus timestamp [s], the time JSON logs keep).
 
@@ -27,7 +29,8 @@ import struct
 from typing import Callable, NamedTuple
 
 from ..canbus.frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_RTR
-from .layout import COMMANDS_TOPIC, EVENTS_TOPIC, RX_TOPIC, STATE_TOPIC, TIMING_TOPIC, TX_TOPIC
+from .layout import (BOARD_FIELDS, BOARDS_TOPIC, COMMANDS_TOPIC, EVENTS_TOPIC, RX_TOPIC, STATE_TOPIC, TIMING_TOPIC,
+                     TX_TOPIC, board_message)
 
 MESSAGE_ENCODING = "cdr"
 SCHEMA_ENCODING = "ros2msg"
@@ -178,6 +181,26 @@ FRAMES = Codec(
     + _definition(FRAME_FIELDS) + "uint8[] data\n",
     _encode_frames, _decode_frames, batch=True)
 
+def _board_codec() -> Codec:
+    """/omr/boards: null numbers travel as NaN; the names of the error bits are decoded from them,
+    so a message reads back as the JSON encoding writes it."""
+    numbers = tuple(name for name, _ in BOARD_FIELDS)
+    fixed = fixed_codec("omr_rt/msg/Board", (("t", "float64", 1), ("node", "uint32", 1))
+                        + tuple((n, "float64", 1) for n in numbers)
+                        + (("active_errors", "int64", 1), ("disarm_reason", "int64", 1)))
+    nan = float("nan")
+
+    def encode(message: dict) -> bytes:
+        return fixed.encode({**message, **{n: nan if message[n] is None else message[n] for n in numbers}})
+
+    def decode(data) -> dict:
+        m = fixed.decode(data)
+        return board_message(m["t"], m["node"], tuple(m[n] for n in numbers) + (m["active_errors"],
+                                                                                 m["disarm_reason"]))
+
+    return Codec(fixed.name, fixed.definition, encode, decode)
+
+
 _VEC3 = ("q", "qdot", "q_d", "qdot_d", "qddot_d", "tau")
 
 CODECS: dict[str, Codec] = {
@@ -189,6 +212,7 @@ CODECS: dict[str, Codec] = {
                                                     ("data_age_us", "float64", 1))),
     EVENTS_TOPIC: strings_codec("omr_rt/msg/Event", ("level", "event", "detail")),
     COMMANDS_TOPIC: strings_codec("omr_rt/msg/Command", ("source", "command", "answer")),
+    BOARDS_TOPIC: _board_codec(),
 }
-LEFT_OUT = {STATE_TOPIC: ("tau_ct", "tau_lv", "f", "a")}  # JSON fields a CDR message does not carry
+LEFT_OUT = {STATE_TOPIC: ("tau_ct", "tau_lv", "f", "a"), BOARDS_TOPIC: ("errors", "disarm")}  # JSON fields a CDR message does not carry
 DECODERS = {codec.name: codec for codec in CODECS.values()}  # by schema name, for readers

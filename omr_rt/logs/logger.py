@@ -136,9 +136,14 @@ def _command(writer: LogWriter, rec) -> None:
                                                   "command": entry["command"], "answer": entry["answer"]})
 
 
+def _board(writer: LogWriter, rec) -> None:
+    b = layout.decode(rec)
+    writer.add(layout.BOARDS_TOPIC, b.wall_ns, layout.board_message(b.t, b.node, b.values))
+
+
 # record kind -> how it is written: a new kind of record (and its channel) joins here
 WRITERS = {FRAMES_RECEIVED: _frames_received, FRAMES_SENT: _frames_sent, STATE: _state, TIMING: _timing,
-           EVENT: _event, METADATA: _metadata, COMMAND: _command}
+           EVENT: _event, METADATA: _metadata, COMMAND: _command, layout.BOARD: _board}
 
 
 def write_records(writer: LogWriter, records) -> None:
