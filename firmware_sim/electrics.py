@@ -83,9 +83,16 @@ class Electrics:
             torques[wheel] = delivered
         return torques
 
-    def step(self, boards, plant, duration_s: float, now: float) -> None:
-        """The plant for ``duration_s`` with the delivered torques, then the electrics at ``now``."""
+    def advance_plant(self, boards, plant, duration_s: float, now: float) -> None:
+        """The plant alone for ``duration_s`` with the torques delivered at ``now``: a part of a step
+        (until a frame that came in it); :meth:`step` does the rest of the step and the electrics."""
         plant.advance(self.motor_torques(boards, plant, now), duration_s)
+
+    def step(self, boards, plant, duration_s: float, now: float, plant_s: float | None = None) -> None:
+        """The plant for ``plant_s`` (default ``duration_s``: where :meth:`advance_plant` took the
+        first part of the step, the rest) with the delivered torques, then the electrics of the
+        whole ``duration_s`` at ``now``."""
+        plant.advance(self.motor_torques(boards, plant, now), duration_s if plant_s is None else plant_s)
         p = self.power
         total = 0.0
         speeds = plant.wheel_speeds()  # rad/s at the wheels: once per step, the motors' from them

@@ -37,6 +37,7 @@ from .faults import FaultInjector
 from .plant import Plant, plant_units
 
 FIRMWARE_TICK_S = 0.001
+SPLIT_S = 1e-5  # frames closer than this to the plant's time act from it (a batch's frames: one split)
 SEND_ERROR_LEASE_S = 0.05  # injected send errors last this long unless renewed: they end with the simulator
 
 
@@ -150,9 +151,20 @@ class Simulator:
 
     # -- the loop -----------------------------------------------------------------
 
-    def _drain(self, now: float) -> None:
+    def _take_frames(self, tick_s: float, reached_s: float) -> float:
+        """Real time: the frames that came since the last tick, each taken at the moment it reached
+        the boards (its bus timestamp, on the boards' clock), with the plant advanced to that moment
+        first: a torque acts from when it arrived, as a real board's current loop (8 kHz) applies it,
+        not from the tick before it nor from the tick after. So the delay from an estimate to its
+        torque costs the tracking what it costs a real robot. Returns the plant's time then [s]."""
+        wall = time.time()  # bus timestamps are wall-clock time (python-can's, localcan's)
         while (msg := self.bus.recv(0.0)) is not None:
-            self.receive(msg, now)  # a stalled node still listens; it only stops sending
+            at = min(tick_s, max(reached_s, tick_s - (wall - msg.timestamp)))
+            if at - reached_s > SPLIT_S:
+                self.electrics.advance_plant(self.boards, self.plant, at - reached_s, at)
+                reached_s = at
+            self.receive(msg, at)  # a stalled node still listens; it only stops sending
+        return reached_s
 
     def _pump(self, timeout_s: float) -> None:
         """Lockstep, waiting for the host's torques: one frame, and a heartbeat at once from a
@@ -192,19 +204,22 @@ class Simulator:
             if lockstep:  # this tick is the step its torques asked for
                 boards.torque_seen.clear()
                 target = tick + 1
-            else:
-                self._drain(clock.time_of(tick))
+                reached = simulated * step
+            else:  # on the boards' own time: tick * step (the clock's drift is the host's view of it)
+                reached = self._take_frames(tick * step, simulated * step)
                 target = tick
-            self._advance(simulated, target, step, report_at_once=lockstep)
+            self._advance(simulated, target, step, reached, report_at_once=lockstep)
             simulated = target
             tick, _ = clock.advance(tick, time.monotonic())
         self.flush()
 
-    def _advance(self, start: int, end: int, step: float, report_at_once: bool) -> None:
-        """The plant from tick ``start`` to ``end``, then what is due at ``end``, sent in one batch."""
+    def _advance(self, start: int, end: int, step: float, reached_s: float, report_at_once: bool) -> None:
+        """The plant from ``reached_s`` (tick ``start``, or later where frames split the step) to tick
+        ``end``, then what is due at ``end``, sent in one batch."""
         elapsed = end - start
-        if elapsed > 0:  # the plant with the torques the motors deliver, and what the boards measure
-            self.electrics.step(self.boards, self.plant, elapsed * step, end * step)
+        if elapsed > 0:  # the plant with the torques the motors deliver (the rest of the step), what the boards measure
+            self.electrics.step(self.boards, self.plant, elapsed * step, end * step,
+                                plant_s=max(0.0, end * step - reached_s))
         self.now = now = end * step
         self.apply_faults(now, max(elapsed, 1) * step)
         fired = self.boards.run_watchdogs(now)

@@ -174,3 +174,54 @@ def test_boards_unit_torque_only_in_closed_loop_torque_mode():
     set_torque(0, 5.0)
     assert boards.motor_torques() == (1.0, 0.0, 0.0)  # clamped to the limit
     assert boards.run_watchdogs(100.0) == []  # timeout 0: watchdog off
+
+
+class _QueuedBus:
+    """A bus that hands the simulator the frames a test queued, with the bus timestamps it chose."""
+
+    def __init__(self):
+        self.inbox: list[can.Message] = []
+
+    def recv(self, timeout=None):
+        return self.inbox.pop(0) if self.inbox else None
+
+    def send(self, msg, timeout=None):
+        pass
+
+
+def _armed_simulator():
+    from omr_rt import config as config_mod
+    from firmware_sim.process import Simulator
+
+    bus = _QueuedBus()
+    sim = Simulator(config_mod.from_dict({}), bus)
+    for node in sim.node_ids:
+        for message in (cs.SetControllerMode(cs.ControlMode.TORQUE_CONTROL, cs.InputMode.PASSTHROUGH),
+                        cs.SetAxisState(cs.AxisState.CLOSED_LOOP_CONTROL)):
+            frame_id, data = cs.encode(node, message)
+            sim.receive(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False), 0.0)
+    assert all(a.state == cs.AxisState.CLOSED_LOOP_CONTROL for a in sim.boards.axes.values())
+    return sim, bus
+
+
+def _wheel_speed_after_a_torque_that_came(age_s: float) -> tuple[float, float]:
+    """(the plant's time when the torque was taken [s], the wheel's speed at the tick [rad/s]): from
+    rest, a Set_Input_Torque of 0.5 N m that reached the board ``age_s`` before the 1 ms tick."""
+    sim, bus = _armed_simulator()
+    node = sim.node_ids[0]
+    frame_id, data = cs.encode(node, cs.SetInputTorque(0.5))
+    bus.inbox.append(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False,
+                                 timestamp=time.time() - age_s))
+    reached = sim._take_frames(0.001, 0.0)
+    sim._advance(0, 1, 0.001, reached, report_at_once=False)
+    return reached, abs(sim.plant.wheel_speeds()[sim.wheel_of[node]])
+
+
+def test_a_torque_acts_from_when_it_reached_the_board():
+    """Real time: a torque that came 0.9 ms before the tick pushes the wheel for 0.9 ms of it, one
+    that came 0.1 ms before for 0.1 ms (a real board's current loop applies it at once), so the delay
+    from an estimate to its torque costs the tracking what it costs a real robot."""
+    early_at, early = _wheel_speed_after_a_torque_that_came(0.0009)
+    late_at, late = _wheel_speed_after_a_torque_that_came(0.0001)
+    assert early_at == pytest.approx(0.0001, abs=5e-5) and late_at == pytest.approx(0.0009, abs=5e-5)
+    assert late > 0 and early / late == pytest.approx(9.0, rel=0.25)

@@ -23,12 +23,30 @@ def run(tmp_path, channel, tick):
     return summary
 
 
+def ages_once_locked(log) -> list[float]:
+    """The data age of every tick after the loop said it locked to the boards' phase [us]."""
+    from omr_rt.logs.reader import McapLog
+
+    locked_ns, ages = None, []
+    for topic, ns, m in McapLog(log).messages(topics=["/omr/events", "/omr/timing"]):
+        if topic == "/omr/events" and m["event"] == "tick" and m["detail"].startswith("locked"):
+            locked_ns = ns
+        elif topic == "/omr/timing" and locked_ns is not None:
+            ages.append(m["data_age_us"])
+    return ages
+
+
 def test_phase_locked_ticks_use_fresh_data_where_fixed_ones_use_old(tmp_path, channel):
+    import numpy as np
+
     locked = run(tmp_path, channel, "phase_locked")["data_age_us"]
     fixed = run(tmp_path, channel + "f", "fixed")["data_age_us"]
     # locked: [daemon] phase_guard_s (60 us) after the last estimate; fixed: about 0.9 ms after it
-    assert locked["p50"] < 250 and locked["p99"] < 700, locked
-    assert fixed["p50"] > 600, fixed
+    assert locked["p50"] < 250 and fixed["p50"] > 600, (locked, fixed)
+    # the tail once locked (the summary's counts the ticks before the lock too, about 0.8 % of a 5 s
+    # run at 0.9 ms): the simulated boards' own send jitter on a shared machine, loosely bounded
+    ages = ages_once_locked(tmp_path / "phase_locked.mcap")
+    assert len(ages) > 4000 and np.percentile(ages, 99) < 700, np.percentile(ages, [50, 99, 99.9])
 
 
 def test_replay_computes_the_data_age_the_daemon_measured(tmp_path, channel, cli):
