@@ -2,8 +2,11 @@
 
 One loop on one of two clocks of :mod:`omr_rt.realtime.clocks`, as the daemon's:
 
-- real time: a 1 ms firmware tick on the monotonic clock (an overrun skips
-  ticks, the plant is advanced by the time that passed);
+- real time: a 1 ms firmware tick on the boards' own clock (an overrun skips
+  ticks, the plant is advanced by the time that passed). A tick's work starts
+  :data:`PREPARE_S` before it; its frames go out at the tick itself, as a
+  board's timer sends them, so that their times do not carry Python's
+  varying work (a hardware board's jitter is microseconds);
 - lockstep: a tick is a step of ``lockstep_step_s`` of simulated time, taken
   once every node has received a Set_Input_Torque since the last one. No wall
   clock enters, so two runs give the same bytes. A node whose state changes
@@ -37,6 +40,7 @@ from .faults import FaultInjector
 from .plant import Plant, plant_units
 
 FIRMWARE_TICK_S = 0.001
+PREPARE_S = 0.0003  # real time: a tick's work starts this long before it (about 50 us of it here)
 SPLIT_S = 1e-5  # frames closer than this to the plant's time act from it (a batch's frames: one split)
 SEND_ERROR_LEASE_S = 0.05  # injected send errors last this long unless renewed: they end with the simulator
 
@@ -151,15 +155,17 @@ class Simulator:
 
     # -- the loop -----------------------------------------------------------------
 
-    def _take_frames(self, tick_s: float, reached_s: float) -> float:
-        """Real time: the frames that came since the last tick, each taken at the moment it reached
-        the boards (its bus timestamp, on the boards' clock), with the plant advanced to that moment
-        first: a torque acts from when it arrived, as a real board's current loop (8 kHz) applies it,
-        not from the tick before it nor from the tick after. So the delay from an estimate to its
-        torque costs the tracking what it costs a real robot. Returns the plant's time then [s]."""
+    def _take_frames(self, now_s: float, reached_s: float) -> float:
+        """Real time: the frames that came since the last look, each taken at the moment it reached
+        the boards (its bus timestamp, on the boards' clock; ``now_s`` is that clock's time now),
+        with the plant advanced to that moment first: a torque acts from when it arrived, as a real
+        board's current loop (8 kHz) applies it, not from the tick before it nor the tick after, so
+        the delay from an estimate to its torque costs the tracking what it costs a real robot. One
+        that came after the plant's time ``reached_s`` (in the last PREPARE_S before a tick) acts
+        from it. Returns the plant's time then [s]."""
         wall = time.time()  # bus timestamps are wall-clock time (python-can's, localcan's)
         while (msg := self.bus.recv(0.0)) is not None:
-            at = min(tick_s, max(reached_s, tick_s - (wall - msg.timestamp)))
+            at = min(now_s, max(reached_s, now_s - (wall - msg.timestamp)))
             if at - reached_s > SPLIT_S:
                 self.electrics.advance_plant(self.boards, self.plant, at - reached_s, at)
                 reached_s = at
@@ -192,8 +198,10 @@ class Simulator:
         else:
             step = FIRMWARE_TICK_S
             # the boards' own clock: it ticks its 1 ms by their crystal, drifting against the host's
-            clock = RealtimeClock(step * (1.0 + sim.clock_drift_ppm * 1e-6), spin_s=sim.spin_s, stop=stop,
-                                  align=sim.phase_s is not None, phase_s=sim.phase_s or 0.0)
+            # wakes PREPARE_S before each tick (no spin: the work's start need not be exact), and
+            # _release sends the tick's frames at the tick (sleep, then spin_s of spin: exact)
+            clock = RealtimeClock(step * (1.0 + sim.clock_drift_ppm * 1e-6), stop=stop,
+                                  align=sim.phase_s is not None, phase_s=(sim.phase_s or 0.0) - PREPARE_S)
         self.warnings = [] if lockstep else rt.set_up(1000, sim.cpu_affinity, False, sim.sched_fifo_priority)
         self.send_heartbeats(self.node_ids)
         clock.start()
@@ -205,17 +213,26 @@ class Simulator:
                 boards.torque_seen.clear()
                 target = tick + 1
                 reached = simulated * step
+                release = None
             else:  # on the boards' own time: tick * step (the clock's drift is the host's view of it)
-                reached = self._take_frames(tick * step, simulated * step)
+                reached = self._take_frames(tick * step - PREPARE_S, simulated * step)
                 target = tick
-            self._advance(simulated, target, step, reached, report_at_once=lockstep)
+                release = clock.deadline(tick) + PREPARE_S
+            self._advance(simulated, target, step, reached, report_at_once=lockstep, release=release)
             simulated = target
             tick, _ = clock.advance(tick, time.monotonic())
         self.flush()
 
-    def _advance(self, start: int, end: int, step: float, reached_s: float, report_at_once: bool) -> None:
+    def _release(self, at: float) -> None:
+        """Until ``at`` (time.monotonic() [s]): sleep, then spin the last ``spin_s``."""
+        rt.sleep_until(at - self.config.firmware_sim.spin_s)
+        while time.monotonic() < at:
+            pass
+
+    def _advance(self, start: int, end: int, step: float, reached_s: float, report_at_once: bool,
+                 release: float | None = None) -> None:
         """The plant from ``reached_s`` (tick ``start``, or later where frames split the step) to tick
-        ``end``, then what is due at ``end``, sent in one batch."""
+        ``end``, then what is due at ``end``, sent in one batch (at ``release``, in real time)."""
         elapsed = end - start
         if elapsed > 0:  # the plant with the torques the motors deliver (the rest of the step), what the boards measure
             self.electrics.step(self.boards, self.plant, elapsed * step, end * step,
@@ -232,6 +249,8 @@ class Simulator:
             self.send(node, cmd)
         if report_at_once and fired and not any(cmd == cs.Heartbeat.CMD for _, cmd in due):
             self.send_heartbeats(self.node_ids)
+        if release is not None:
+            self._release(release)
         self.flush()
 
     def summary(self) -> dict:
