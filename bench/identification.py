@@ -46,6 +46,7 @@ duration_s = 30.0
 """
 ON_THE_REFERENCE = "[simulation]\ninitial_pose = [0.84, 0.5, 1.0]\n"  # q_d(0) of the daisy, eq. (41)
 SETTLED_S = 5.0
+DAISY = ("--trajectory", "daisy", "--duration", "25")  # run it: the daemon would otherwise hold (on_start)
 FIGURE = ROOT / "logs" / "identification-daisy.png"
 
 
@@ -119,10 +120,10 @@ def rows() -> list[Row]:
                                           for k, v in dataclasses.asdict(inertias).items())
     daisy = PLANT + ON_THE_REFERENCE
     logs = {
-        "nominal [robot]": lockstep_run(folder, "nominal", daisy, "--duration", "25"),
+        "nominal [robot]": lockstep_run(folder, "nominal", daisy, *DAISY),
         "identified mass and inertias, no friction": lockstep_run(folder, "inertias", daisy + inertias_text,
-                                                                  "--duration", "25"),
-        "identified [robot]": lockstep_run(folder, "identified", daisy + identified_text, "--duration", "25"),
+                                                                  *DAISY),
+        "identified [robot]": lockstep_run(folder, "identified", daisy + identified_text, *DAISY),
     }
     runs = {label: tracking(log) for label, log in logs.items()}
     plot(runs, FIGURE)
