@@ -214,10 +214,11 @@ class Simulator:
                 target = tick + 1
                 reached = simulated * step
                 release = None
-            else:  # on the boards' own time: tick * step (the clock's drift is the host's view of it)
-                reached = self._take_frames(tick * step - PREPARE_S, simulated * step)
-                target = tick
+            else:  # on the boards' own time: tick * step at the release (the drift is the host's view of it)
                 release = clock.deadline(tick) + PREPARE_S
+                now_s = tick * step - max(0.0, release - time.monotonic())  # the wake-up may be late
+                reached = self._take_frames(now_s, simulated * step)
+                target = tick
             self._advance(simulated, target, step, reached, report_at_once=lockstep, release=release)
             simulated = target
             tick, _ = clock.advance(tick, time.monotonic())

@@ -16,10 +16,12 @@ report at their own moments) are put a whole number of periods apart. In
 lockstep, whose stamps are wall time while simulated time stands still between
 steps, by the control tick that read them (:func:`lockstep_clock`); in real
 time, by counting [boards] encoder periods (:func:`sample_clock`), since the
-bus stamps add a varying reception delay. A torque is in force from the sample
-before it was sent (by stamp order), as firmware-sim applies it: the step the
-boards take next; a board that applies it on arrival shows as a constant
-delay, which the fit estimates (:mod:`.regressor`).
+bus stamps add a varying reception delay. A torque is in force, in lockstep,
+from the sample before it was sent (by stamp order): the step the boards take
+next; in real time from its arrival, as a board (and firmware-sim) applies it:
+that sample's time plus the torque's stamp's lead on the sample's stamp (both
+bus stamps, on one clock). A constant delay beyond that is what the fit's delay
+column estimates (:mod:`.regressor`).
 
 The stored config gives the geometry ([robot] r, L, wheel angles), the bus setup
 and the start pose; never [plant], which a real robot does not have. What a fit
@@ -138,12 +140,15 @@ def read_run(path: str | Path) -> RunData:
     if inside.sum() < 2:
         raise IdentificationError(f"{where}: no control loop ran (no /omr/timing records with estimates)")
     stamps, times, angles, speeds = stamps[inside], times[inside], angles[inside], speeds[inside]
-    # a torque is in force from the sample before it was sent: the step the boards take with it
+    # when a torque is in force on the boards' time line: in lockstep from the sample before it was
+    # sent (the step the boards take with it); in real time from its arrival, as a board's current
+    # loop applies it: the sample before it plus its stamp's lead on that sample's (at most a period)
     torque_stamps = [np.array([s for s, _ in t]) for t in torques]
     torque_times = []
     for sent in torque_stamps:
-        before = np.searchsorted(stamps, sent, side="right") - 1
-        torque_times.append(np.where(before < 0, times[0] - 1.0, times[np.clip(before, 0, None)]))
+        before = np.clip(np.searchsorted(stamps, sent, side="right") - 1, 0, None)
+        arrived = 0.0 if lockstep else np.clip(sent - stamps[before], 0.0, period)
+        torque_times.append(np.where(sent < stamps[0], times[0] - 1.0, times[before] + arrived))
     torque_values = [u.wheel_torque(np.array([v for _, v in t])) for u, t in zip(units, torques)]
     return RunData(str(log.path), config, info, lockstep, times, angles, speeds, torque_times, torque_values,
                    period, stamps, torque_stamps)
