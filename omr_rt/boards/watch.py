@@ -2,7 +2,7 @@
 
 :meth:`BoardWatch.housekeeping` runs after every tick of every phase, never in
 the tick's timed part (the loop's ``housekeeping``): it sends the poller's RTR
-requests (``[boards] telemetry = "poll"``), checks the limits when new
+requests (``[boards] telemetry = "poll"``) to the boards that have sent a heartbeat, checks the limits when new
 telemetry came, and hands the log one ``/omr/boards`` record per board at
 ``telemetry_rate_hz``. A warning level crossed is a warning event and a
 systemd STATUS line; a stop level crossed, while the axes are armed, asks the
@@ -35,7 +35,8 @@ class BoardWatch:
     def housekeeping(self, now: float) -> None:
         hw = self.hw
         for node, cmd in self.poller.due(now):
-            hw.request(node, cmd)
+            if hw.axes[node].heartbeat_count:  # a board not heard from yet (STARTING) is not asked
+                hw.request(node, cmd)
         received = sum(board.received for board in hw.reports)
         if received == self._received:
             return
