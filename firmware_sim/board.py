@@ -204,7 +204,7 @@ class Boards:
             value = axis.settings.get(path, 0)
             return [(axis.node_id, cs.TxSdo(endpoint.id, endpoint.pack(value)))]
         if message.opcode == cs.SdoOpcode.WRITE and path in sim_settings.WRITABLE and len(message.value) >= 1:
-            axis.settings[path] = sim_settings.coerce(path, endpoint.unpack(message.value.ljust(4, b"\0")))
+            axis.settings[path] = endpoint.unpack(message.value.ljust(4, b"\0"))
             self.sdo_writes += 1
             self.settings_version += 1
         else:

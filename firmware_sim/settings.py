@@ -12,7 +12,6 @@ reads for a real board's file. Pure.
 from __future__ import annotations
 
 import json
-import math
 import sys
 
 from omr_rt.config import Config
@@ -41,7 +40,6 @@ ENDPOINTS = (
 )
 FIRST_ID = 100
 IDS = {path: FIRST_ID + k for k, (path, _, _) in enumerate(ENDPOINTS)}
-TYPES = {path: kind for path, kind, _ in ENDPOINTS}
 WRITABLE = {path for path, _, access in ENDPOINTS if "w" in access}
 # the cyclic messages' rate settings, by CANSimple command id
 RATE_SETTINGS = {0x01: "axis0.config.can.heartbeat_msg_rate_ms", 0x09: "axis0.config.can.encoder_msg_rate_ms",
@@ -83,16 +81,6 @@ def flat_endpoints(fw_version: str, hw_version: str) -> dict:
     return {"fw_version": fw_version, "hw_version": hw_version,
             "endpoints": {path: {"id": IDS[path], "type": kind, "access": access}
                           for path, kind, access in ENDPOINTS}}
-
-
-def coerce(path: str, value):
-    """A value as the endpoint's type holds it (a float32 stays a Python float)."""
-    kind = TYPES[path]
-    if kind == "bool":
-        return bool(value)
-    if kind == "float":
-        return float(value) if math.isfinite(float(value)) else float(value)
-    return int(value)
 
 
 def main() -> int:

@@ -160,3 +160,18 @@ def test_a_path_file_is_refused_with_its_line(cli, tmp_path):
     bad.write_text("t,x,y,phi\n0,0,0,0\n1,0.5,x,0\n")
     result = cli("send", "--socket", str(tmp_path / "none.sock"), "path", str(bad))
     assert result.returncode == 2 and f"{bad}: line 3: not numbers" in result.stderr
+
+
+def test_a_path_of_the_most_waypoints_reaches_the_loop_whole(server):
+    """A path of MAX_WAYPOINTS is one message of 320 kB to the loop, more than a socket's default
+    send buffer: the server sizes its link for it (it used to fail there and end the server)."""
+    from omr_rt.control.waypoints import MAX_WAYPOINTS
+
+    srv, loop = server
+    rows = [[0.001 * k, 0.0, 0.0] for k in range(MAX_WAYPOINTS)]
+    reply = json.loads(srv.handle(FakeClient().client, json.dumps({"cmd": "path", "waypoints": rows}).encode()))
+    assert reply == {"ok": {"accepted": "path"}}
+    got = drain(loop)
+    assert [g[:1] for g in got] == [TO_LOOP, TO_LOG]
+    waypoints = unpack(got[0][1:]).waypoints
+    assert len(waypoints) == MAX_WAYPOINTS and waypoints[-1] == (0.001 * (MAX_WAYPOINTS - 1), 0.0, 0.0)

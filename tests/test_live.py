@@ -109,7 +109,8 @@ def test_a_client_gets_the_logs_channels_and_the_logs_messages(tmp_path, channel
     moving = [m for _, m in states if max(abs(v) for v in m["qdot"]) > 0.01]
     assert moving and all(lo * 1.03 <= v <= hi * 1.03 for m in moving for v, lo, hi in zip(m["qdot"], LOWER, UPPER))
     timing = log_messages(run.log, layout.TIMING_TOPIC)
-    assert all(timing[t] == m for t, m in client.decoded(layout.TIMING_TOPIC))
+    timed = client.decoded(layout.TIMING_TOPIC)
+    assert len(timed) > 100 and all(timing[t] == m for t, m in timed)
     def key(m):  # a frame by its bus time (a CDR log stamps a tick's frames with the first one's time)
         return m["timestamp"], m["id"], tuple(m["data"])
     frames = {key(m): m for _, _, m in McapLog(run.log).messages(topics=[layout.RX_TOPIC])}

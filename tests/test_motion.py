@@ -188,3 +188,25 @@ def test_the_end_of_a_trajectory_stops_to_rest_without_a_jump():
     check_continuous_and_inside(samples[5:])
     stop = [r for t, r in samples if t > 3.0]
     assert max(abs(r.qddot[0]) for r in stop) <= 0.5 + 1e-9  # within the stop's deceleration
+
+
+def test_a_stop_decelerates_at_the_stopping_limits_not_the_commands():
+    """The stop's own limits (here half the commands'): a stop shaped with the commands' limits fails."""
+    gentle = ShapingLimits(LOWER, UPPER, (0.25, 0.25, 0.5), (2.5, 2.5, 5.0))
+    m = Motion(DT, COMMANDS, gentle)
+    m.velocity((0.2, 0.0, 0.0), 10.0)
+    run(m, 0.0, 2.0)
+    m.stop()
+    stop = run(m, 2.0, 2.0)
+    check_continuous_and_inside(stop, limits=gentle)
+    deceleration = max(abs(r.qddot[0]) for _, r in stop)
+    assert 0.9 * 0.25 < deceleration <= 0.25 + 1e-9 and stop[-1][1].qdot == pytest.approx((0.0, 0.0, 0.0))
+
+
+def test_reframe_carries_the_held_reference_s_offset_from_the_pose_round_with_the_frame():
+    """Held 0.1 m ahead of the robot in x; the frame turned a quarter round: still 0.1 m ahead, now in y."""
+    m = motion()
+    m.goal((1.0, 0.0, 0.0))
+    run(m, 0.0, 10.0)
+    m.reframe((0.9, 0.0, 0.0), (0.0, 2.0, math.pi / 2))
+    assert m.state.q == pytest.approx((0.0, 2.1, math.pi / 2))

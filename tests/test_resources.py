@@ -109,7 +109,8 @@ def test_full_disk(tmp_path, channel, policy):
 def test_the_logger_runs_as_an_idle_job_off_the_loops_cpu(tmp_path):
     """The loop's CPU stays the loop's: the logger's JSON and zstd would evict its caches while it
     sleeps, and at SCHED_IDLE the logger never preempts the simulator holding the bus lock."""
-    from omr_rt.logs.logger import LogClient, background_cpus
+    from omr_rt.logs.logger import LogClient
+    from omr_rt.realtime.setup import background_cpus
 
     cpus = os.cpu_count() or 1
     assert background_cpus([]) == set(range(cpus))

@@ -50,8 +50,11 @@ def teleop_command(socket_path) -> str:
     return f"{sys.executable} -m omr_rt.cli.main teleop --socket {socket_path} --speed 0.1"
 
 
+# the deadman far longer than the stops asserted (1.5 s): only teleop's own stop can stop the robot in time
+LONG_DEADMAN = "[commands]\ntimeout_s = 3.0\n"
+
 def test_holding_a_key_moves_the_robot_and_releasing_it_stops_it(tmp_path, channel):
-    with CommandedRun(tmp_path, channel) as run:
+    with CommandedRun(tmp_path, channel, extra=LONG_DEADMAN) as run:
         terminal = Terminal(f"cd {ROOT} && {teleop_command(run.socket)}")
         try:
             terminal.wait_for("state HOLD")
@@ -74,7 +77,7 @@ def test_holding_a_key_moves_the_robot_and_releasing_it_stops_it(tmp_path, chann
 
 
 def test_closing_the_pane_stops_the_robot(tmp_path, channel):
-    with CommandedRun(tmp_path, channel) as run:
+    with CommandedRun(tmp_path, channel, extra=LONG_DEADMAN) as run:
         terminal = Terminal(f"cd {ROOT} && {teleop_command(run.socket)}")
         try:
             terminal.wait_for("state HOLD")
@@ -99,7 +102,7 @@ def test_a_joystick_drives_it(tmp_path, channel):
 
     device = tmp_path / "js0"
     os.mkfifo(device)
-    with CommandedRun(tmp_path, channel) as run:
+    with CommandedRun(tmp_path, channel, extra=LONG_DEADMAN) as run:
         terminal = Terminal(f"cd {ROOT} && {teleop_command(run.socket)} --joystick {device}")
         try:
             terminal.wait_for("state HOLD")

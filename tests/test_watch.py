@@ -36,8 +36,10 @@ def test_telemetry_is_asked_only_of_boards_that_have_been_heard():
         hw.read()
         asked = requests_during(1.0, 1.0)
         assert {ident >> 5 for ident in asked} == {1}
-        per_message = len(asked) / len({ident & 0x1F for ident in asked})
-        assert abs(per_message - config.boards.telemetry_rate_hz) <= 1  # each message at its rate, for 1 s
+        # every telemetry message, each at its rate, for 1 s
+        assert {ident & 0x1F for ident in asked} == {cls.CMD for cls in cs.TELEMETRY}
+        for cls in cs.TELEMETRY:
+            assert abs(asked.count(cs.arbitration_id(1, cls.CMD)) - config.boards.telemetry_rate_hz) <= 1, cls
     finally:
         host.shutdown()
         board.shutdown()

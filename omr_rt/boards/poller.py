@@ -16,13 +16,11 @@ MAX_PER_CALL = 3
 
 
 class TelemetryPoller:
-    def __init__(self, node_ids, rate_hz: float, cmds=None):
-        cmds = tuple(cls.CMD for cls in TELEMETRY) if cmds is None else tuple(cmds)
-        self.round = [(node, cmd) for cmd in cmds for node in node_ids]
+    def __init__(self, node_ids, rate_hz: float):
+        self.round = [(node, cls.CMD) for cls in TELEMETRY for node in node_ids]
         self.interval_s = 1.0 / (rate_hz * len(self.round)) if rate_hz and self.round else 0.0
         self.next_s: float | None = None
         self.index = 0
-        self.sent = 0
 
     def due(self, now: float) -> list[tuple[int, int]]:
         """(node, cmd) to ask for now [s]; none when the rate is 0."""
@@ -37,5 +35,4 @@ class TelemetryPoller:
             self.next_s += self.interval_s
         if now >= self.next_s:  # a stall: skip what is missed rather than burst
             self.next_s = now + self.interval_s
-        self.sent += len(out)
         return out

@@ -159,7 +159,7 @@ class Preflight:
 
     def _judge(self) -> list[judge.Line]:
         hw, cfg = self.hw, self.config
-        t1, now1, counts1, heartbeats1, bits1 = self.window_end
+        _, now1, _, heartbeats1, bits1 = self.window_end
         span = now1 - self.now0
         measured = not self.lockstep and span > 0
         lines = []

@@ -39,7 +39,7 @@ def _same(endpoint, a, b) -> bool:
 
 def read_values(hw, endpoints, paths, timeout_s: float = 1.0) -> dict[int, dict]:
     """node -> {path: value} of what the boards answer to RxSdo reads (asked again every 0.2 s)."""
-    ids = {endpoints[p].id: p for p in paths}
+    ids = {endpoints[p].id: p for p in paths if p in endpoints}  # plan() names the ones the file lacks
     for board in hw.reports:
         board.sdo.clear()
     deadline, next_ask = time.monotonic() + timeout_s, 0.0

@@ -18,6 +18,8 @@ from ..canbus import cansimple as cs
 
 NAN = math.nan
 # what an ODrive board can report at all, per message (its two values): beyond is a corrupt frame
+# each telemetry message's two fields, named as BoardTelemetry's (once, not per frame: read() takes them)
+_FIELDS = {cls: tuple(f.name for f in fields(cls)) for cls in cs.TELEMETRY}
 PLAUSIBLE = {cs.BusVoltageCurrent: ((0.0, 100.0), (-500.0, 500.0)), cs.GetTemperature: ((-60.0, 250.0), (-60.0, 250.0)),
              cs.GetIq: ((-1000.0, 1000.0), (-1000.0, 1000.0)), cs.GetTorques: ((-1000.0, 1000.0), (-1000.0, 1000.0)),
              cs.GetPowers: ((-1e5, 1e5), (-1e5, 1e5))}
@@ -43,7 +45,6 @@ class BoardTelemetry:
     received: int = 0  # telemetry frames taken
     implausible: int = 0  # telemetry frames not taken: values no board reports
     samples: dict = field(default_factory=dict)  # message class -> frames of it taken (the limits count samples)
-    updated: float = -math.inf  # time of the last one
     # answers to requests: Get_Version (all of them: two answers to one request are two boards)
     versions: list = field(default_factory=list)
     sdo: dict = field(default_factory=dict)  # endpoint id -> (value bytes, time)
@@ -76,31 +77,20 @@ class BoardReports:
         if kind is cs.TxSdo:
             board.sdo[message.endpoint_id] = (message.value, now)
             return
+        names = _FIELDS.get(kind)
+        if names is None:
+            return  # host -> board commands seen on the bus
+        a, b = (getattr(message, name) for name in names)
         bounds = PLAUSIBLE.get(kind)
         if bounds is not None:
             (lo0, hi0), (lo1, hi1) = bounds
-            a, b = (getattr(message, f.name) for f in fields(message))
             if not (lo0 <= a <= hi0 and lo1 <= b <= hi1):  # NaN fails too
                 board.implausible += 1
                 return
-        if kind is cs.BusVoltageCurrent:
-            board.bus_voltage_v, board.bus_current_a = message.bus_voltage_v, message.bus_current_a
-        elif kind is cs.GetTemperature:
-            board.fet_temperature_c, board.motor_temperature_c = message.fet_temperature_c, message.motor_temperature_c
-        elif kind is cs.GetIq:
-            board.iq_setpoint_a, board.iq_measured_a = message.iq_setpoint_a, message.iq_measured_a
-        elif kind is cs.GetTorques:
-            board.torque_target_nm, board.torque_estimate_nm = message.torque_target_nm, message.torque_estimate_nm
-        elif kind is cs.GetPowers:
-            board.electrical_power_w, board.mechanical_power_w = (message.electrical_power_w,
-                                                                  message.mechanical_power_w)
-        elif kind is cs.ErrorStatus:
-            board.active_errors, board.disarm_reason = message.active_errors, message.disarm_reason
-        else:
-            return  # host -> board commands seen on the bus
+        setattr(board, names[0], a)  # the report's fields carry BoardTelemetry's names
+        setattr(board, names[1], b)
         board.received += 1
         board.samples[kind] = board.samples.get(kind, 0) + 1
-        board.updated = now
 
     def __getitem__(self, node: int) -> BoardTelemetry:
         return self.boards[node]

@@ -126,6 +126,9 @@ def refusal(kind: str, status: Status | None, latching: bool) -> str | None:
 class Server:
     def __init__(self, listener: socket.socket, link: socket.socket, config):
         self.listener, self.link, self.config = listener, link, config
+        # a packed path of MAX_WAYPOINTS (320 kB) is one SEQPACKET message: more than the default
+        # send buffer (208 kB) holds; Linux grants up to twice net.core.wmem_max (416 kB by default)
+        link.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 20)
         c = config.controller
         self.bounds = (list(c.lower_bounds), list(c.upper_bounds))
         self.latching = config.daemon.on_fault == "latch"
@@ -168,7 +171,10 @@ class Server:
             tuned = None
             if command.kind == "set-parameter":
                 command, *tuned = self.tuning.command(parameters_of(request), self.status)
-            self.link.sendall(TO_LOOP + pack(command))
+            try:
+                self.link.sendall(TO_LOOP + pack(command))
+            except OSError as exc:  # too large for the link (a lowered wmem_max): refused, not the server's end
+                raise CommandError(f"{command.kind}: the loop cannot take it ({exc.strerror})") from None
             if tuned:
                 self._retuned(*tuned)
             self.counts["accepted"] += 1

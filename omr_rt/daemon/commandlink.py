@@ -41,27 +41,31 @@ class CommandLink:
         self.sock = ours
         self._readable = select.poll()
         self._readable.register(ours.fileno(), select.POLLIN)
+        # one message at the most (a packed path of MAX_WAYPOINTS is a third of it), allocated once:
+        # recv(n) would allocate n bytes per message, in the loop
+        self._buffer = bytearray(1 << 20)
+        self._view = memoryview(self._buffer)
         self.log_entries: list[bytes] = []  # JSON of requests and answers, for /omr/commands
         self.closed = False  # the server is gone
 
     def poll(self) -> list[Command]:
         """The commands accepted since the last poll, in order. Real-time safe."""
-        out = []
+        out, buffer, view = [], self._buffer, self._view
         while self._readable.poll(0):
             try:
-                data = self.sock.recv(1 << 20)
+                size = self.sock.recv_into(buffer)
             except BlockingIOError:
                 break
             except OSError:
-                data = b""
-            if not data:
+                size = 0
+            if not size:
                 self.closed = True
                 self._readable.unregister(self.sock.fileno())
                 break
-            if data[:1] == TO_LOOP:
-                out.append(unpack(data[1:]))
-            elif data[:1] == TO_LOG:
-                self.log_entries.append(data[1:])
+            if buffer[0] == TO_LOOP[0]:
+                out.append(unpack(view[1:size]))  # numbers out: nothing keeps the buffer
+            elif buffer[0] == TO_LOG[0]:
+                self.log_entries.append(bytes(view[1:size]))
         return out
 
     def publish(self, status: Status) -> None:

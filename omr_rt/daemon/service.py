@@ -36,10 +36,11 @@ from ..control.model import RobotModel
 from ..control.step import ControlStep
 from ..errors import ControlFault, OmrError
 from ..logs.layout import SUMMARY_METADATA, event_record, frames_received, frames_sent, metadata_record, run_metadata
-from ..logs.logger import LogClient, background_cpus
+from ..logs.logger import LogClient
 from ..live.process import LiveProcess
 from ..metrics.runstats import RunStats
 from ..realtime import setup as rt
+from ..realtime.setup import background_cpus
 from ..realtime.clocks import Every, LockstepClock, RealtimeClock
 from .boardcheck import check_before_arming
 from .commandlink import CommandLink
@@ -261,7 +262,8 @@ class Daemon:
             return
         start = True
         while True:
-            checked = self._preflight(first=start)  # "ok", "refused" (a re-arm only: it stays disarmed), "stopped"
+            # the boards' pre-flight: "ok", "refused" (a re-arm only: it stays disarmed) or "stopped"
+            checked = check_before_arming(self, first=start)
             if checked == "stopped":
                 self._finish(f"{self.stop_requested} during the pre-flight check")
                 return
@@ -287,10 +289,6 @@ class Daemon:
             self.state = "FAULT" if fault else "FINISHED"
             self.outcome = Outcome(EXIT_FAULT, f"fault: {fault}") if fault else \
                 Outcome(EXIT_OK, f"stopped: {self.stop_requested} while disarmed")
-
-    def _preflight(self, first: bool) -> str:
-        """The boards' pre-flight before ARMING (omr_rt.daemon.boardcheck): "ok", "refused", "stopped"."""
-        return check_before_arming(self, first)
 
     def _finish(self, reason: str) -> None:
         self.outcome = Outcome(EXIT_OK, f"stopped: {reason}")

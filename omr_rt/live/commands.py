@@ -36,12 +36,12 @@ from foxglove.websocket import (Capability, Parameter, ParameterType, Service, S
                                 StatusLevel)
 
 from ..client import Client, ClientError
-from ..commands.protocol import CommandError
+from ..commands.protocol import APPLIED, CommandError
 
 CMD_VEL_TOPIC, GOAL_TOPIC = "/omr/cmd_vel", "/omr/goal"
 PUBLISHED = (CMD_VEL_TOPIC, GOAL_TOPIC)
 PARAMETER_PREFIX = "controller."
-PARAMETER_KEYS = ("kp", "kd", "lower_bounds", "upper_bounds", "delta", "lambda")
+PARAMETER_KEYS = APPLIED  # what set-parameter applies, as the command path names it
 ACTIONS = {"arm": "arm", "stop": "stop", "estop": "estop", "clear_fault": "clear-fault"}
 MAX_RATE_HZ = 50.0  # messages a second one client may publish; Teleop sends 10-20
 STATUS_EVERY_S = 1.0  # the same refusal is told at most this often

@@ -17,7 +17,6 @@ the logger closes its socket (the daemon's end, or the logger's).
 
 from __future__ import annotations
 
-import os
 import pickle
 import signal
 import socket
@@ -30,6 +29,7 @@ import orjson
 from ..commands.server import socket_path
 from ..logs.layout import FRAMES_RECEIVED, FRAMES_SENT, METADATA, RX_TOPIC, STATE, STATE_TOPIC, TIMING, TIMING_TOPIC, TX_TOPIC
 from ..logs.logger import write_records
+from ..realtime.setup import run_in_background
 from .address import read_tls
 from .channels import STATS_SCHEMA, STATS_TOPIC, LiveChannels, LiveSink, log_channel
 from .commands import Commander, Listener, capabilities, services
@@ -66,20 +66,11 @@ def start_server(live, listener, services_, name: str, capabilities_, playback_t
                                  playback_time_range=playback_time_range)
 
 
-def _background(cpus) -> None:
-    for step in (lambda: os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0)),
-                 lambda: os.sched_setaffinity(0, cpus)):
-        try:
-            step()
-        except (OSError, AttributeError):
-            pass
-
-
 def live_main(sock: socket.socket, config, background_cpus) -> int:
     """Serve until the logger closes ``sock``; 0, or 1 if the server could not start."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    _background(background_cpus)  # before the SDK's threads start: they inherit it
+    run_in_background(background_cpus)  # before the SDK's threads start: they inherit it
     foxglove.set_log_level("CRITICAL")  # the SDK's own lines (a client's garbage, say) are not the journal's
     live = config.live
     counts = dict.fromkeys(STATS_SCHEMA["properties"], 0)

@@ -35,7 +35,7 @@ from pathlib import Path
 
 from ..children import reap
 from ..errors import LogError
-from ..realtime.setup import resolve_cpus
+from ..realtime.setup import background_cpus, run_in_background
 from . import layout, retention
 from .tee import LIVE_METADATA, Tee
 from .layout import (COMMAND, COMMANDS_TOPIC, EVENT, EVENTS_TOPIC, FRAMES_RECEIVED, FRAMES_SENT, METADATA, RUN_METADATA,
@@ -153,25 +153,11 @@ def write_records(writer: LogWriter, records) -> None:
         writers[rec[0]](writer, rec)
 
 
-def background_cpus(loop_cpus) -> set[int]:
-    """The CPUs for background work: all but the loop's (negative: from the end), unless that leaves none."""
-    every = set(range(os.cpu_count() or 1))
-    return (every - resolve_cpus(loop_cpus)) or every
-
 
 def logger_main(sock: socket.socket, files_args: tuple, loop_cpus=(), tee: Tee | None = None) -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    # a background job: never compete with the loop, nor run on its CPU while it sleeps
-    # (the logger's JSON and compression would evict the loop's code and data from the caches)
-    # SCHED_IDLE: it runs only when its CPUs have nothing else to do, so it never preempts
-    # the simulator or another process that holds the bus lock
-    for step in (lambda: os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0)),
-                 lambda: os.sched_setaffinity(0, background_cpus(loop_cpus))):
-        try:
-            step()
-        except (OSError, AttributeError):
-            pass
+    run_in_background(background_cpus(loop_cpus))  # never compete with the loop, nor run on its CPU
     files = _Files(*files_args)
     try:
         while True:

@@ -100,14 +100,12 @@ class McapLog:
             self._stream.close()
             raise LogError(f"{self.path}: not an MCAP file")
         self._stream.seek(0)
-        self.channels: dict[int, str] = {}  # id -> topic
         self.encodings: dict[str, str] = {}  # topic -> message encoding
         self._schemas: dict[int, str] = {}  # id -> name
         self._decoders: dict[int, tuple] = {}  # channel id -> (topic, kind, decode)
         self.metadata: dict[str, dict] = {}
         self.recovered = 0  # messages, a batch of frames counting as its frames
         self.message_records = 0  # MCAP message records read (a batch of frames is one)
-        self.undecoded = 0  # messages of channels in an encoding this reader does not know
         self.finished = False
         self.error: str | None = None
 
@@ -164,7 +162,6 @@ class McapLog:
             self._schemas[_U16.unpack_from(data, body)[0]] = _string(data, body + 2)[0]
 
     def _add_channel(self, channel_id: int, topic: str, message_encoding: str, schema_id: int) -> None:
-        self.channels[channel_id] = topic
         self.encodings[topic] = message_encoding
         self._decoders[channel_id] = (topic, *_decoder(message_encoding, self._schemas.get(schema_id)))
 
@@ -184,8 +181,7 @@ class McapLog:
                     yield topic, int(frame["timestamp"] * 1e9), frame
             else:
                 self.recovered += cdr.frame_count(data)
-        else:
-            self.undecoded += 1
+        # else: a channel in an encoding this reader does not know (its messages are skipped)
 
     def _chunk_messages(self, chunk: memoryview, wanted):
         """The messages of one complete chunk."""

@@ -66,6 +66,25 @@ def lock_memory() -> str | None:
     return None
 
 
+def background_cpus(loop_cpus) -> set[int]:
+    """The CPUs for background work: all but the loop's (negative: from the end), unless that leaves none."""
+    every = set(range(os.cpu_count() or 1))
+    return (every - resolve_cpus(loop_cpus)) or every
+
+
+def run_in_background(cpus) -> None:
+    """This process as a background job (the logger, the live view): SCHED_IDLE, so that it runs only
+    when its CPUs have nothing else to do and never preempts the simulator or another process that
+    holds the bus lock, on ``cpus`` (not the loop's: its work would evict the loop's code and data
+    from the caches while the loop sleeps). Where the system refuses, it runs as it is."""
+    for step in (lambda: os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0)),
+                 lambda: os.sched_setaffinity(0, cpus)):
+        try:
+            step()
+        except (OSError, AttributeError):
+            pass
+
+
 def set_up(timer_slack_ns: int, cpu_affinity=(), lock: bool = False, fifo_priority: int = 0) -> list[str]:
     """Every step the configuration asks for, in order; the warnings of those the system refused."""
     steps = [set_timer_slack(timer_slack_ns)]
