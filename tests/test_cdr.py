@@ -155,3 +155,18 @@ def test_board_telemetry_round_trips_with_its_nulls_and_error_names(t, node, num
     assert theirs["active_errors"] == active and theirs["node"] == node
     assert [None if math.isnan(theirs[n]) else theirs[n] for n, _ in BOARD_FIELDS] == numbers
     assert len(data) == 4 + 8 + 4 + 4 + 10 * 8 + 2 * 8  # t, node (+4 pad to the first float64), numbers, bits
+
+
+def test_a_frame_added_alone_reads_back_in_either_encoding(tmp_path):
+    """LogWriter.add takes a frame message on a frame topic whatever the encoding (a CDR file holds
+    it as a batch of one), so a tool that copies a log frame by frame needs no case of its own."""
+    from omr_rt.logs.reader import McapLog
+    from omr_rt.logs.writer import LogWriter
+
+    frame = frame_message(1.5, 0x009, bytes(range(8)), False, False, False, 8)
+    for encoding in ("cdr", "json"):
+        path = tmp_path / f"{encoding}.mcap"
+        writer = LogWriter(path, encoding=encoding)
+        writer.add("/can/rx", 1_500_000_000, frame)
+        writer.finish()
+        assert [m for _, _, m in McapLog(path).messages(topics=["/can/rx"])] == [frame], encoding

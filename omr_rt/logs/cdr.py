@@ -141,14 +141,10 @@ def encode_frame_records(frames, common_stamp: float | None = None) -> bytes:
 
 
 def _encode_frames(message: dict) -> bytes:
-    parts = [HEADER, _U32.pack(len(message["frames"])), b"\0\0\0\0" if message["frames"] else b""]
-    for f in message["frames"]:
-        data = bytes(f["data"])
-        parts += [_FRAME_HEAD.pack(f["timestamp"], f["id"], f["is_rtr"], f["is_extended"], f["is_error"], f["dlc"],
-                                   len(data)), data, _PADS[(20 + len(data)) % 8]]
-    if message["frames"]:
-        parts.pop()
-    return b"".join(parts)
+    """A FRAMES message from its dict (the frames as :func:`_decode_frames` gives them)."""
+    return encode_frame_records([(f["timestamp"], f["id"], (FLAG_RTR if f["is_rtr"] else 0)
+                                  | (FLAG_EXTENDED if f["is_extended"] else 0) | (FLAG_ERROR if f["is_error"] else 0),
+                                  f["dlc"], bytes(f["data"])) for f in message["frames"]])
 
 
 def _decode_frames(data) -> list:

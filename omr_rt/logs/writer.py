@@ -71,7 +71,9 @@ class LogWriter:
         self._stream.flush()  # the file is an MCAP file from now on, also if the writer is killed at once
 
     def add(self, topic: str, log_time_ns: int, message: dict) -> None:
-        """One message, a dict with the fields of the channel's JSON schema."""
+        """One message, a dict with the fields of the channel's JSON schema (a frame, on a frame topic)."""
+        if topic in self._batched and "frames" not in message:  # one frame: a CDR file's batch of one
+            message = {"frames": [message]}
         self.add_encoded(topic, log_time_ns, self._encoders[topic](message))
 
     def add_frames(self, topic: str, frames: list, common_stamp: float | None = None) -> None:
