@@ -1,7 +1,7 @@
 """The live server's channels: the log's own (same topics, JSON, same JSON schemas) and the views.
 
-:class:`LiveChannels` takes a message as the log holds it, encoded (the JSON
-bytes) or as a dict, and publishes it where a client subscribed. State and
+:class:`LiveChannels` takes a message as the log's reader gives it (a dict) and
+publishes it as JSON where a client subscribed. State and
 timing can be decimated to ``rate_hz`` (the live daemon does; a playback
 does not). :class:`LiveSink` is what :func:`omr_rt.logs.logger.write_records`
 writes to, as it writes to the MCAP writer: so the live channels carry the
@@ -43,7 +43,6 @@ class LiveChannels:
         self.views = Views(rate_hz, path_length, lower, upper)
         self.period_ns = int(1e9 / rate_hz) if decimate else 0
         self.last_ns = dict.fromkeys(DECIMATED, -(1 << 62))
-        self.published = 0
 
     def wanted(self, topic: str) -> bool:
         """Whether a message on ``topic`` would reach anyone (a client of it, or of a view made from it)."""
@@ -61,19 +60,18 @@ class LiveChannels:
         self.last_ns[topic] = log_time_ns
         return True
 
-    def publish(self, topic: str, log_time_ns: int, data: bytes | None, message: dict | None = None) -> None:
-        """One of the log's messages: ``data`` its JSON (or None: ``message`` encoded here)."""
+    def publish(self, topic: str, log_time_ns: int, message: dict) -> None:
+        """One of the log's messages, as the log's reader gives it: JSON to the channel's clients."""
         channel = self.channels.get(topic)
         if channel is None:
             return
         if channel.has_sinks():
-            channel.log(data if data is not None else orjson.dumps(message), log_time=log_time_ns)
-            self.published += 1
+            channel.log(orjson.dumps(message), log_time=log_time_ns)
         if topic == STATE_TOPIC:
             if self.views.due(log_time_ns):
-                self.views.state(log_time_ns, message if message is not None else orjson.loads(data))
+                self.views.state(log_time_ns, message)
         elif topic == EVENTS_TOPIC:
-            self.views.event(log_time_ns, message if message is not None else orjson.loads(data))
+            self.views.event(log_time_ns, message)
 
 
 class LiveSink:
@@ -83,12 +81,12 @@ class LiveSink:
         self.channels = channels
 
     def add(self, topic: str, log_time_ns: int, message: dict) -> None:
-        self.channels.publish(topic, log_time_ns, None, message)
+        self.channels.publish(topic, log_time_ns, message)
 
     def add_frames(self, topic: str, frames: list, common_stamp: float | None = None) -> None:
         """A tick's frame records, one JSON message per frame as in a JSON log."""
         for log_time_ns, message in layout.frame_messages(frames, common_stamp):
-            self.channels.publish(topic, log_time_ns, None, message)
+            self.channels.publish(topic, log_time_ns, message)
 
     def add_metadata(self, name: str, data: dict) -> None:
         pass  # the run's metadata is the log's; the live view shows messages

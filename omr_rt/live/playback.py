@@ -126,7 +126,7 @@ class Player:
                 continue
             if log_time > now:
                 return (log_time - now) / 1e9 / self.speed
-            publish(topic, log_time, None, message)  # a CDR log's messages too, as the live view's JSON
+            publish(topic, log_time, message)  # a CDR log's messages too, as the live view's JSON
             self.published += 1
             self.pending = None
 
