@@ -29,33 +29,37 @@ CHECK_STEP_S = 1e-3
 
 
 class References:
-    def __init__(self, config: Config, trajectory: str | None = None, check: bool = True):
+    def __init__(self, config: Config, trajectory: str | None = None):
         c, d, t = config.controller, config.daemon, config.trajectory
-        self.lower = tuple(lo + dl for lo, dl in zip(c.lower_bounds, c.delta))
-        self.upper = tuple(hi - dl for hi, dl in zip(c.upper_bounds, c.delta))
-        self.commands = ShapingLimits(self.lower, self.upper, config.commands.max_acceleration,
-                                      config.commands.max_jerk)
-        self.stopping = ShapingLimits(self.lower, self.upper, d.stop_deceleration, d.stop_jerk)
-        self.config = config
         self.duration_s = t.duration_s
         self.frame, self.approach = t.frame, t.approach == "shaped"
         # what it does once armed: --trajectory NAME, else on_start's choice
         self.start_name = trajectory or (t.name if d.on_start == "trajectory" else "hold")
         self.names = NAMES  # a trajectory command carries its index here
-        self.trajectories = {name: make_trajectory(t, name, c) for name in NAMES}
+        self._limit(config)
         # Proposition 2 needs (14) over the whole reference: the configured one is refused now
         # (with the axis and time), also when the daemon only holds: it is what it would be asked to run
-        for name in ({t.name, self.start_name} - {"path", "hold"}) if check else ():
+        for name in {t.name, self.start_name} - {"path", "hold"}:
             check_condition_14(self.trajectories[name], c, t.duration_s, CHECK_STEP_S)
-        if check or not hasattr(self, "waypoints"):
-            self.waypoints = load_waypoints(config) if "path" in (t.name, self.start_name) else None
+        self.waypoints = load_waypoints(config) if "path" in (t.name, self.start_name) else None
+
+    def _limit(self, config: Config) -> None:
+        """What follows from [controller]: the interval of (14), the shaping limits inside it, and
+        the trajectories (the excitation is sized from the bounds)."""
+        c, d = config.controller, config.daemon
+        self.config = config
+        self.lower = tuple(lo + dl for lo, dl in zip(c.lower_bounds, c.delta))
+        self.upper = tuple(hi - dl for hi, dl in zip(c.upper_bounds, c.delta))
+        self.commands = ShapingLimits(self.lower, self.upper, config.commands.max_acceleration,
+                                      config.commands.max_jerk)
+        self.stopping = ShapingLimits(self.lower, self.upper, d.stop_deceleration, d.stop_jerk)
+        self.trajectories = {name: make_trajectory(config.trajectory, name, c) for name in NAMES}
 
     def relimit(self, controller) -> None:
         """New [controller] values (live tuning): the interval, the limits and the trajectories sized
         from the bounds follow; (14) was checked by the command server. Not for the real-time path's
         timed part (the loop calls it after a tick's write)."""
-        config = self.config.replace(controller=controller)
-        self.__init__(config, self.start_name, check=False)
+        self._limit(self.config.replace(controller=controller))
 
     def placement_heading(self, pose) -> float:
         """The heading [rad] a trajectory starting at ``pose`` is turned by."""
