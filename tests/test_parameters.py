@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from omr_rt import config as config_mod
-from omr_rt.commands.parameters import Tuning, bounds_refusal, controller_values, interval, tuned
+from omr_rt.commands.parameters import Tuning, bounds_refusal, controller_values, tuned
 from omr_rt.commands.protocol import APPLIED, CommandError, Status, pack, parse, unpack
 from omr_rt.control.motion import Motion
 from omr_rt.control.shaper import ShapingLimits
@@ -52,7 +52,7 @@ def test_gains_by_kp_keep_kd_and_by_omega_n_recompute_both():
 
 def test_new_bounds_and_condition_14_for_what_runs():
     narrower = tuned(CIRCLE, {"upper_bounds": (0.15, 0.25, 0.3)}).controller
-    low, high = interval(narrower)
+    low, high = narrower.reference_interval
     assert low == pytest.approx((-0.1875, -0.1875, -0.3375)) and high == pytest.approx((0.1375, 0.2375, 0.2875))
     assert bounds_refusal("hold", (0, 0, 0), narrower) is None
     assert bounds_refusal("velocity", (0.1375, 0, 0), narrower) is None

@@ -55,19 +55,13 @@ def tuned(config: Config, changes: dict[str, tuple]) -> Config:
     return new
 
 
-def interval(c: ControllerConfig) -> tuple[tuple, tuple]:
-    """Condition (14)'s interval: [lower + delta, upper - delta] per axis."""
-    return (tuple(lo + d for lo, d in zip(c.lower_bounds, c.delta)),
-            tuple(hi - d for hi, d in zip(c.upper_bounds, c.delta)))
-
-
 def bounds_refusal(source: str, velocity, c: ControllerConfig) -> str | None:
     """Why new bounds or delta ``c`` cannot take over from a reference of ``source`` moving at
     ``velocity`` [m/s, m/s, rad/s] now (None: they can)."""
     if source not in SHAPED:
         return (f"set-parameter: bounds and delta change condition (14), which was checked for the whole "
                 f"{source} that runs; stop it or wait until it has ended")
-    low, high = interval(c)
+    low, high = c.reference_interval
     for axis, v, lo, hi in zip(AXES, velocity, low, high):
         if not lo - 1e-9 <= v <= hi + 1e-9:
             return (f"set-parameter: the reference moves at {v:.4g} on {axis}, outside the new interval "

@@ -48,8 +48,7 @@ class References:
         the trajectories (the excitation is sized from the bounds)."""
         c, d = config.controller, config.daemon
         self.config = config
-        self.lower = tuple(lo + dl for lo, dl in zip(c.lower_bounds, c.delta))
-        self.upper = tuple(hi - dl for hi, dl in zip(c.upper_bounds, c.delta))
+        self.lower, self.upper = c.reference_interval
         self.commands = ShapingLimits(self.lower, self.upper, config.commands.max_acceleration,
                                       config.commands.max_jerk)
         self.stopping = ShapingLimits(self.lower, self.upper, d.stop_deceleration, d.stop_jerk)

@@ -88,6 +88,14 @@ class ControllerConfig:
         kd = tuple(2.0 * z * w for z, w in zip(self.xi, self.omega_n))
         return kp, kd  # type: ignore[return-value]
 
+    @property
+    def reference_interval(self) -> tuple[Vec3, Vec3]:
+        """Condition (14)'s interval [lower + Delta, upper - Delta] per axis, as (lows, highs)
+        [m/s, m/s, rad/s]: where every reference velocity must stay (Proposition 2)."""
+        lows = tuple(lo + d for lo, d in zip(self.lower_bounds, self.delta))
+        highs = tuple(hi - d for hi, d in zip(self.upper_bounds, self.delta))
+        return lows, highs  # type: ignore[return-value]
+
 
 @dataclass(frozen=True)
 class SimulationConfig:

@@ -41,8 +41,8 @@ HARMONICS = ((2, 5, 11, 17), (3, 7, 13, 19), (4, 9, 15, 23))
 
 def speed_room(controller: ControllerConfig) -> Vec3:
     """Per axis, the largest |qdot_d| that condition (14) allows both ways [m/s, m/s, rad/s]."""
-    return tuple(min(-(lo + d), hi - d) for lo, hi, d in  # type: ignore[return-value]
-                 zip(controller.lower_bounds, controller.upper_bounds, controller.delta))
+    lows, highs = controller.reference_interval
+    return tuple(min(-lo, hi) for lo, hi in zip(lows, highs))  # type: ignore[return-value]
 
 
 @dataclass(frozen=True)

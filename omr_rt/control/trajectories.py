@@ -175,8 +175,7 @@ def check_condition_14(trajectory, controller: ControllerConfig, duration_s: flo
     ``step_s`` over [0, duration_s]; raises :class:`TrajectoryError` naming the
     first axis, time and value that violate it.
     """
-    lo = [l + d for l, d in zip(controller.lower_bounds, controller.delta)]
-    hi = [u - d for u, d in zip(controller.upper_bounds, controller.delta)]
+    lo, hi = controller.reference_interval
     n = int(math.ceil(duration_s / step_s))
     for k in range(n + 1):
         t = min(k * step_s, duration_s)
