@@ -14,6 +14,8 @@ from __future__ import annotations
 import json
 import sys
 
+from omr_rt.boards.board_settings import (CURRENT_LIMIT, TORQUE_CONSTANT, VEL_GAIN, VEL_LIMIT, WATCHDOG,
+                                          WATCHDOG_TIMEOUT, wanted_settings)
 from omr_rt.config import Config
 
 # path, type, access; ids follow in order from FIRST_ID
@@ -48,31 +50,23 @@ RATE_SETTINGS = {0x01: "axis0.config.can.heartbeat_msg_rate_ms", 0x09: "axis0.co
                  0x1C: "axis0.config.can.torques_msg_rate_ms", 0x1D: "axis0.config.can.powers_msg_rate_ms"}
 
 
-def _ms(period_s: float) -> int:
-    return int(round(period_s * 1000)) if period_s else 0
-
-
 def initial_settings(config: Config, node_id: int) -> dict:
-    """A board's saved settings as the config says the boards are set up ([boards], [firmware_sim]):
-    what the daemon expects, so that only a fault (a misconfiguration) makes them differ."""
-    sim, boards = config.firmware_sim, config.boards
-    telemetry_ms = _ms(1.0 / boards.telemetry_rate_hz) if boards.telemetry == "cyclic" and \
-        boards.telemetry_rate_hz else 0
-    settings = {
+    """A board's saved settings: what the daemon wants of every board for this config
+    (:func:`omr_rt.boards.board_settings.wanted_settings`: the cyclic rates, the watchdog, the
+    limiter off), so that only a fault (a misconfiguration) makes them differ; with the node id,
+    firmware-sim's own watchdog ([firmware_sim] watchdog_timeout_s, 0: off) and its electrics."""
+    sim = config.firmware_sim
+    settings = wanted_settings(config)
+    settings.update({
         "config.dc_bus_undervoltage_trip_level": sim.power.undervoltage_trip_v,
         "axis0.config.can.node_id": node_id,
-        "axis0.config.can.heartbeat_msg_rate_ms": _ms(boards.heartbeat_period_s),
-        "axis0.config.can.encoder_msg_rate_ms": _ms(boards.encoder_period_s),
-        "axis0.config.enable_watchdog": sim.watchdog_timeout_s > 0,
-        "axis0.config.watchdog_timeout": sim.watchdog_timeout_s,
-        "axis0.controller.config.enable_torque_mode_vel_limit": False,
-        "axis0.controller.config.vel_limit": 10.0,  # rev/s
-        "axis0.controller.config.vel_gain": 0.167,  # N m / (rev/s)
-        "axis0.config.motor.torque_constant": sim.power.torque_constant_nm_per_a,
-        "axis0.config.motor.current_soft_max": sim.torque_limit_nm / sim.power.torque_constant_nm_per_a,
-    }
-    for cmd, path in RATE_SETTINGS.items():
-        settings.setdefault(path, telemetry_ms)
+        WATCHDOG: sim.watchdog_timeout_s > 0,
+        WATCHDOG_TIMEOUT: sim.watchdog_timeout_s,
+        VEL_LIMIT: 10.0,  # rev/s
+        VEL_GAIN: 0.167,  # N m / (rev/s)
+        TORQUE_CONSTANT: sim.power.torque_constant_nm_per_a,
+        CURRENT_LIMIT: sim.torque_limit_nm / sim.power.torque_constant_nm_per_a,
+    })
     return settings
 
 

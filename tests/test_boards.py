@@ -9,7 +9,8 @@ import pytest
 
 from omr_rt import config as config_mod
 from omr_rt.boards import judge
-from omr_rt.boards.board_settings import LIMITER, WATCHDOG, WATCHDOG_TIMEOUT, judge_settings, wanted_settings
+from omr_rt.boards.board_settings import (LIMITER, VEL_GAIN, VEL_LIMIT, WATCHDOG, WATCHDOG_TIMEOUT, judge_settings,
+                                         wanted_settings)
 from omr_rt.boards.endpoints import parse_endpoints
 from omr_rt.boards.limits import BoardLimits
 from omr_rt.boards.poller import MAX_PER_CALL, TelemetryPoller
@@ -254,6 +255,45 @@ def test_the_physics_iq_power_bus_sag_and_heat():
     assert board.motor_temperature_c == pytest.approx(expected, rel=1e-6)
     report = electrics.report(0, cs.GetTorques.CMD)
     assert (report.torque_target_nm, report.torque_estimate_nm) == (2.0, 2.0)
+
+
+def test_the_torque_mode_velocity_limiter_clamps_to_the_room_left_below_vel_limit():
+    """ODrive's limiter (the vel-limiter misconfiguration): the torque is held inside
+    [(-vel_limit - v) vel_gain, (vel_limit - v) vel_gain], v the motor's speed [rev/s]; off (the
+    config's setting), the motor delivers the setpoint."""
+    boards, plant, electrics = electrics_with()
+    boards.axes[0].settings.update({LIMITER: True, VEL_LIMIT: 5.0, VEL_GAIN: 0.2})  # 1 N m at rest
+    for axis in boards.axes.values():
+        axis.torque_setpoint_nm = 2.0
+    assert electrics.motor_torques(boards, plant, 0.0) == [pytest.approx(1.0, abs=1e-12), 2.0, 2.0]
+    boards.axes[0].torque_setpoint_nm = -2.0
+    assert electrics.motor_torques(boards, plant, 0.0)[0] == pytest.approx(-1.0, abs=1e-12)
+    boards.axes[0].torque_setpoint_nm = 0.5  # inside the room: untouched
+    assert electrics.motor_torques(boards, plant, 0.0)[0] == 0.5
+    boards.axes[0].torque_setpoint_nm = 2.0
+    for k in range(200):  # spin up: the room above shrinks as the motor speeds up
+        electrics.step(boards, plant, 0.001, (k + 1) * 0.001)
+    v = plant.motor_speed(0)
+    assert v > 0.05
+    assert electrics.motor_torques(boards, plant, 0.2)[0] == pytest.approx((5.0 - v) * 0.2, rel=1e-12)
+
+
+def test_the_watchdog_fires_only_where_enable_watchdog_is_set():
+    """Armed and not fed for longer than watchdog_timeout: the board with enable_watchdog trips to
+    IDLE with WATCHDOG_TIMER_EXPIRED, once; the one with it off (the watchdog-off misconfiguration)
+    keeps its torque, as a real ODrive does."""
+    boards, _, _ = electrics_with()
+    for axis in boards.axes.values():
+        axis.torque_setpoint_nm = 0.3
+    boards.axes[2].settings[WATCHDOG] = False
+    assert boards.run_watchdogs(0.1) == []  # at the timeout, not past it
+    assert boards.run_watchdogs(0.1001) == [0, 1]
+    assert boards.run_watchdogs(5.0) == [] and boards.counters.watchdog_trips == 2
+    for node in (0, 1):
+        axis = boards.axes[node]
+        assert axis.state == cs.AxisState.IDLE and axis.errors == cs.AxisError.WATCHDOG_TIMER_EXPIRED
+        assert axis.applied_torque() == 0.0
+    assert boards.axes[2].armed and boards.axes[2].applied_torque() == 0.3
 
 
 def test_a_sagging_supply_trips_the_boards_and_a_weak_motor_delivers_less():
