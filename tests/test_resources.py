@@ -91,6 +91,7 @@ def test_full_disk(tmp_path, channel, policy):
     assert code == 0 and "Traceback" not in err
     assert "omr-rt: logger: stopped writing" in err and err.count("\n") == 1
     assert summary["log_failed_at_s"] is not None and 0 < summary["log_failed_at_s"] < 4.0
+    assert f"logger: ended with exit code 1: {log} holds only its complete chunks" in summary["warnings"]
     assert log.stat().st_size <= 400_000
     reader = McapLog(log)
     states = [m["t"] for _, _, m in reader.messages(topics=["/omr/state"])]
@@ -106,11 +107,13 @@ def test_full_disk(tmp_path, channel, policy):
         assert summary["ticks"] < (summary["log_failed_at_s"] + 0.2 + summary["stop"]["duration_s"]) * 1e3
 
 
-def test_the_logger_runs_as_an_idle_job_off_the_loops_cpu(tmp_path):
-    """The loop's CPU stays the loop's: the logger's JSON and zstd would evict its caches while it
-    sleeps, and at SCHED_IDLE the logger never preempts the simulator holding the bus lock."""
+def test_the_logger_runs_as_a_background_job_off_the_loops_cpu(tmp_path):
+    """The loop's CPU stays the loop's: the logger's encoding and zstd would evict its caches while
+    it sleeps. Off it, the logger is a batch job at nice 10: it never preempts the simulator holding
+    the bus lock on a wake-up, and still gets about a tenth of a CPU beside a busy process at nice 0
+    (at SCHED_IDLE it got none: under load the daemon ended with a log of its header alone)."""
     from omr_rt.logs.logger import LogClient
-    from omr_rt.realtime.setup import background_cpus
+    from omr_rt.realtime.setup import BACKGROUND_NICE, background_cpus
 
     cpus = os.cpu_count() or 1
     assert background_cpus([]) == set(range(cpus))
@@ -119,14 +122,31 @@ def test_the_logger_runs_as_an_idle_job_off_the_loops_cpu(tmp_path):
         assert background_cpus([cpus - 1]) == set(range(cpus - 1))
     loop = [cpus - 1] if cpus > 1 else []
     client = LogClient(tmp_path, tmp_path / "idle.mcap", "<test>", "", loop_cpus=loop)
+    wanted = (os.SCHED_BATCH, BACKGROUND_NICE, background_cpus(loop))
+    got = lambda: (os.sched_getscheduler(client.pid), os.getpriority(os.PRIO_PROCESS, client.pid),  # noqa: E731
+                   os.sched_getaffinity(client.pid))
     try:
-        deadline = time.monotonic() + 10  # the child sets both just after the fork
-        while (os.sched_getscheduler(client.pid), os.sched_getaffinity(client.pid)) != \
-                (os.SCHED_IDLE, background_cpus(loop)) and time.monotonic() < deadline:
+        deadline = time.monotonic() + 10  # the child sets them just after the fork
+        while got() != wanted and time.monotonic() < deadline:
             time.sleep(0.01)
-        assert os.sched_getscheduler(client.pid) == os.SCHED_IDLE
-        assert os.sched_getaffinity(client.pid) == background_cpus(loop)
+        assert got() == wanted
     finally:
         assert client.close() == 0
     log = McapLog(tmp_path / "idle.mcap")
     assert list(log.messages()) == [] and log.finished  # an empty run, but a finished file
+
+
+def test_a_logger_that_cannot_finish_is_killed_and_said(tmp_path):
+    """A logger that gets no CPU (stopped here) is killed when close's time is up, and the run
+    says so in one line naming the file, since the person studies the run from it."""
+    from omr_rt.logs.logger import LogClient, logger_outcome
+
+    client = LogClient(tmp_path, tmp_path / "stalled.mcap", "<test>", "")
+    os.kill(client.pid, signal.SIGSTOP)
+    started = time.monotonic()
+    code = client.close(timeout_s=0.5)
+    assert code == -9 and time.monotonic() - started < 5
+    line = logger_outcome(code, tmp_path / "stalled.mcap", 0.5)
+    assert line.startswith(f"logger: {tmp_path / 'stalled.mcap'} was not finished within 0.5 s") and "\n" not in line
+    assert logger_outcome(0, tmp_path / "stalled.mcap") is None
+    assert logger_outcome(1, "x.mcap") == "logger: ended with exit code 1: x.mcap holds only its complete chunks"

@@ -36,7 +36,7 @@ from ..control.model import RobotModel
 from ..control.step import ControlStep
 from ..errors import ControlFault, OmrError
 from ..logs.layout import SUMMARY_METADATA, event_record, frames_received, frames_sent, metadata_record, run_metadata
-from ..logs.logger import LogClient
+from ..logs.logger import LogClient, logger_outcome
 from ..live.process import LiveProcess
 from ..metrics.runstats import RunStats
 from ..realtime import setup as rt
@@ -235,7 +235,9 @@ class Daemon:
                 self.link.close()
             if self.log is not None:
                 self.log.add(metadata_record(SUMMARY_METADATA, {"json": json.dumps(summary)}))
-                self.log.close()
+                line = logger_outcome(self.log.close(), summary["log"])
+                if line:  # after the summary in the file: said where the person reads it
+                    summary["warnings"] = [*summary["warnings"], line]
             if self.live is not None:
                 self.live.close()  # it ends once the logger has closed its end
             self.notifier.close()

@@ -1,8 +1,8 @@
 """The live server process: the loop's records, as the logger got them, served to Foxglove clients.
 
 It runs :func:`live_main` in a process of its own (:mod:`omr_rt.live.process`
-forks it), at SCHED_IDLE on the CPUs the loop does not use, as the logger
-does: it never competes with the loop, and the log never waits for it. The
+forks it), as a batch job at nice 10 on the CPUs the loop does not use, as
+the logger does: it never competes with the loop, and the log never waits for it. The
 logger copies each batch it receives to it (:class:`omr_rt.logs.tee.Tee`:
 non-blocking, a batch it cannot take is dropped and counted in the log's
 ``omr_rt.live`` metadata). Here the batch is decimated (state and timing to

@@ -258,6 +258,9 @@ class HandOver:
             self.flush()
 
 
+CLOSE_TIMEOUT_S = 30.0  # [s] for the logger to take the backlog and finish the file at the end
+
+
 class LogClient(HandOver):
     """Forks the logger process and hands it the loop's records."""
 
@@ -293,9 +296,21 @@ class LogClient(HandOver):
                 continue
         super().__init__(parent, blocking=blocking)
 
-    def close(self, timeout_s: float = 30.0) -> int:
-        """Send what is left, close the socket and wait for the logger to finish the file."""
+    def close(self, timeout_s: float = CLOSE_TIMEOUT_S) -> int:
+        """Send what is left, close the socket and wait for the logger to finish the file; the
+        logger's exit code (0: the file is whole; -9: killed after ``timeout_s``)."""
         deadline = time.monotonic() + timeout_s
         self.drain(timeout_s)
         self.sock.close()
         return reap(self.pid, max(0.0, deadline - time.monotonic()))
+
+
+def logger_outcome(code: int, path, timeout_s: float = CLOSE_TIMEOUT_S) -> str | None:
+    """One line for a logger that did not finish its file (None: it did): what the person who reads
+    the summary must know, since the log is what they study the run from."""
+    if code == 0:
+        return None
+    if code == -9:
+        return (f"logger: {path} was not finished within {timeout_s:g} s (the logger got no CPU?) and "
+                f"was killed: the file holds only its complete chunks (omr-rt replay reads them)")
+    return f"logger: ended with exit code {code}: {path} holds only its complete chunks"

@@ -72,12 +72,18 @@ def background_cpus(loop_cpus) -> set[int]:
     return (every - resolve_cpus(loop_cpus)) or every
 
 
+BACKGROUND_NICE = 10
+
+
 def run_in_background(cpus) -> None:
-    """This process as a background job (the logger, the live view): SCHED_IDLE, so that it runs only
-    when its CPUs have nothing else to do and never preempts the simulator or another process that
-    holds the bus lock, on ``cpus`` (not the loop's: its work would evict the loop's code and data
-    from the caches while the loop sleeps). Where the system refuses, it runs as it is."""
-    for step in (lambda: os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0)),
+    """This process as a background job (the logger, the live view) on ``cpus`` (not the loop's: its
+    work would evict the loop's code and data from the caches while the loop sleeps): SCHED_BATCH,
+    so that a wake-up never preempts the simulator or another process that holds the bus lock, at
+    nice ``BACKGROUND_NICE``, so that it yields to ordinary work yet still gets about a tenth of a
+    CPU beside a busy process (SCHED_IDLE got none, and the log was lost). Where the system
+    refuses, it runs as it is."""
+    for step in (lambda: os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0)),
+                 lambda: os.setpriority(os.PRIO_PROCESS, 0, BACKGROUND_NICE),
                  lambda: os.sched_setaffinity(0, cpus)):
         try:
             step()
