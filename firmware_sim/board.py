@@ -181,16 +181,13 @@ class Boards:
         return self._apply(axis, message, now)
 
     def _answer_request(self, axis: Axis, cmd: int):
-        if cmd == cs.Heartbeat.CMD:
-            return [(axis.node_id, axis.heartbeat())]
-        if cmd == cs.ErrorStatus.CMD:
-            return [(axis.node_id, cs.ErrorStatus(axis.errors, axis.disarm_reason))]
-        if cmd == cs.EncoderEstimates.CMD:
-            return [(axis.node_id, "encoder")]  # the process fills in the plant's estimate
+        """A request (RTR, or an empty data frame) answered: the version is the board's own; any
+        other message by its id, which the process fills in as the board would send it now
+        (:meth:`firmware_sim.electrics.Electrics.message`, as for a cyclic message)."""
         if cmd == cs.GetVersion.CMD:
             return [(axis.node_id, axis.version)]
-        if cmd in TELEMETRY_CMDS:
-            return [(axis.node_id, cmd)]  # the process fills in its physics' values
+        if cmd in REQUESTS:
+            return [(axis.node_id, cmd)]
         self.counters.invalid += 1
         return []
 

@@ -142,7 +142,7 @@ class Simulator:
         for node, answer in self.boards.handle(msg.arbitration_id | (0x800 if msg.is_extended_id else 0),
                                                bytes(msg.data), msg.is_remote_frame, msg.is_error_frame, now):
             self.send(node, answer)
-            if answer != "encoder" and self.injector.duplicated(node, now):
+            if answer != cs.EncoderEstimates.CMD and self.injector.duplicated(node, now):
                 self.send(node, answer)  # a second board with this node id answers too
 
     def send_heartbeats(self, nodes) -> None:
