@@ -16,6 +16,7 @@ from __future__ import annotations
 import time
 
 from ..logs.layout import board_record
+from ..realtime.clocks import Every
 from .limits import BoardLimits
 from .poller import TelemetryPoller
 
@@ -27,8 +28,7 @@ class BoardWatch:
         self.log, self.t0_wall = log, t0_wall
         self.poller = TelemetryPoller(hw.node_ids, b.telemetry_rate_hz if b.telemetry == "poll" else 0.0)
         self.limits = BoardLimits(config.safety)
-        self.log_interval_s = 1.0 / b.telemetry_rate_hz if b.telemetry_rate_hz else 0.0
-        self._next_log = 0.0
+        self._logging = Every(1.0 / b.telemetry_rate_hz if b.telemetry_rate_hz else 0.0)
         self._received = -1
         self.stops: list[str] = []  # stop reasons asked for
 
@@ -52,8 +52,7 @@ class BoardWatch:
             else:
                 self.event("warning", "board-warning", text)
                 self.status(f"WARNING: {text}")
-        if self.log is not None and self.log_interval_s and now >= self._next_log:
-            self._next_log = now + self.log_interval_s
+        if self.log is not None and self._logging.due(now):
             wall = time.time_ns()
             t = wall / 1e9 - self.t0_wall
             for board in hw.reports:

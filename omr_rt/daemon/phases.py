@@ -10,6 +10,7 @@ cannot reach its goal in time raises :class:`~omr_rt.errors.ControlFault`.
 from __future__ import annotations
 
 from ..errors import ControlFault
+from ..realtime.clocks import Every
 from .hardware import OdriveAxes
 from .loop import Phase
 
@@ -24,7 +25,7 @@ class Starting(Phase):
 
     def __init__(self, hw: OdriveAxes, timeout_s: float):
         self.hw, self.timeout_s = hw, timeout_s
-        self._next_request = 0.0
+        self._requests = Every(HEARTBEAT_REQUEST_S)
 
     def tick(self, tick: int, t: float, now: float) -> None:
         missing = self.hw.missing_heartbeats()
@@ -33,9 +34,8 @@ class Starting(Phase):
             return
         if t > self.timeout_s:
             raise ControlFault(f"no heartbeat from node(s) {missing} within {self.timeout_s:g} s")
-        if t >= self._next_request:
+        if self._requests.due(t):
             self.hw.request_heartbeats()
-            self._next_request = t + HEARTBEAT_REQUEST_S
 
 
 class Arming(Phase):
