@@ -24,6 +24,7 @@ from __future__ import annotations
 import json
 import math
 import struct
+from collections.abc import Sequence
 from typing import NamedTuple
 
 from ..control.trajectories import NAMES as TRAJECTORY_NAMES
@@ -164,10 +165,40 @@ def unpack(data: bytes) -> Command:
     if name == "set-parameter":
         return Command(name, (), False, tuple(row[1:] for row in _POINT.iter_unpack(data[_HEAD.size:])))
     if name == "path":
-        timed = bool(flag)
-        rows = tuple(row if timed else row[1:] for row in _POINT.iter_unpack(data[_HEAD.size:]))
-        return Command(name, (), timed, rows[:min(count, MAX_WAYPOINTS)])
+        rows = bytes(data[_HEAD.size:])  # one copy; a row is unpacked when the motion reaches it
+        return Command(name, (), bool(flag), PackedRows(rows, min(count, MAX_WAYPOINTS), bool(flag)))
     return Command(name, (a, b, c), bool(flag))
+
+
+class PackedRows(Sequence):
+    """A path's waypoints as :func:`pack` packed them: (t, x, y, phi) rows, or (x, y, phi) where
+    not ``timed``, each unpacked when it is read. Unpacking a path of MAX_WAYPOINTS at once took
+    1.5-2.5 ms of the tick that received it. Equal to any sequence of the same rows."""
+
+    __slots__ = ("_data", "_count", "_timed")
+
+    def __init__(self, data: bytes, count: int, timed: bool):
+        self._data, self._timed = data, timed
+        self._count = min(count, len(data) // _POINT.size)
+
+    def __len__(self) -> int:
+        return self._count
+
+    def __getitem__(self, k):
+        if k < 0:
+            k += self._count
+        if not 0 <= k < self._count:
+            raise IndexError("waypoint index out of range")
+        row = _POINT.unpack_from(self._data, k * _POINT.size)
+        return row if self._timed else row[1:]
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Sequence) and len(self) == len(other) and all(a == tuple(b) for a, b in zip(self, other))
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        return f"PackedRows({self._count} {'timed ' if self._timed else ''}waypoints)"
 
 
 # -- the loop's state, for status: from the loop to the server -------------------------------

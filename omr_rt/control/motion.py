@@ -49,7 +49,8 @@ class Motion:
         self.trajectory_end = 0.0
         self.trajectory_done = False  # an analytic trajectory has run to its end
         self.deadline = 0.0  # of a velocity command [s]
-        self.waypoints: list = []
+        self.waypoints: Sequence[tuple] = ()  # read in turn, never copied (a path may be long)
+        self.next_waypoint = 0  # the index of the one after the present target
         self.timed = False
         self.path_start = 0.0
         self.waypoint_due = 0.0  # a timed path's waypoint: reached no earlier than this [s]
@@ -86,7 +87,7 @@ class Motion:
             self.source, self.trajectory_start = "trajectory", t - self.shaper.past_end_s
             self.trajectory_end = self.trajectory_start + self.trajectory_duration
             self.state = self.trajectory.sample(t - self.trajectory_start)
-        elif self.source == "path" and self.waypoints:
+        elif self.source == "path" and self.next_waypoint < len(self.waypoints):
             self._next_waypoint()
         elif self.source in ("goal", "path", "stop"):  # arrived at rest (goals arrive with zero velocity)
             self._hold_here()
@@ -140,11 +141,12 @@ class Motion:
     def path(self, waypoints: Sequence[tuple], timed: bool) -> None:
         """Waypoints (x, y, phi), or with ``timed`` (t, x, y, phi) with t [s] from now, in turn."""
         self._shaped("path", self.state)
-        self.waypoints, self.timed, self.path_start = list(waypoints), timed, self.t
+        self.waypoints, self.next_waypoint, self.timed, self.path_start = waypoints, 0, timed, self.t
         self._next_waypoint()
 
     def _next_waypoint(self) -> None:
-        point = self.waypoints.pop(0)
+        point = self.waypoints[self.next_waypoint]
+        self.next_waypoint += 1
         if self.timed:
             t, pose = point[0], tuple(point[1:])
             self.waypoint_due = self.path_start + t
