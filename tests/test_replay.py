@@ -145,8 +145,11 @@ def test_candump_log_export(either_log, tmp_path):
 
 def test_can_logger_writes_mcap_that_replay_reads(tmp_path, channel):
     out = tmp_path / "logger.mcap"
+    # Ctrl-C as a person gives it (a test run started in the background inherits SIGINT ignored)
+    interruptible = lambda: signal.signal(signal.SIGINT, signal.SIG_DFL)  # noqa: E731
     logger = subprocess.Popen([sys.executable, "-m", "can.logger", "-i", "localcan", "-c", channel,
-                               "-f", str(out)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                               "-f", str(out)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              preexec_fn=interruptible)
     time.sleep(1.5)  # the logger joins the bus
     with can.Bus(interface="localcan", channel=channel) as bus:
         for k in range(100):
