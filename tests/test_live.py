@@ -297,7 +297,8 @@ def test_a_stalled_client_and_a_garbage_client_cost_the_loop_and_the_log_nothing
             result = json.loads(out)
             assert result["sent"] > 0 and (result["statuses"] or result["disconnected"])  # answered, or thrown out
         except subprocess.TimeoutExpired:
-            pass  # its sends blocked: the server, a nice-10 batch job, got too little CPU to read them; the loop's figures tell
+            pass  # its sends blocked: the server, a nice-10 batch job, got too little CPU to read them;
+            # the loop's figures tell
 
     try:
         base, _ = timed_run(tmp_path, channel, "without", "")

@@ -193,7 +193,8 @@ class PackedRows(Sequence):
         return row if self._timed else row[1:]
 
     def __eq__(self, other) -> bool:
-        return isinstance(other, Sequence) and len(self) == len(other) and all(a == tuple(b) for a, b in zip(self, other))
+        return (isinstance(other, Sequence) and len(self) == len(other)
+                and all(a == tuple(b) for a, b in zip(self, other)))
 
     __hash__ = None  # type: ignore[assignment]
 
