@@ -44,7 +44,16 @@ wait $daemon_pid
 echo $? > daemon.exit
 step "daemon exited with $(cat daemon.exit)"
 kill -TERM $sim_pid 2>/dev/null; wait $sim_pid
-sleep 0.5
+# candump can lag far behind on a starved guest (TCG on a loaded host) and drops what it has not read
+# when it is stopped: let it drain its receive buffer first (its file stops growing for 2 s)
+prev=-1; still=0; i=0
+while [ $still -lt 2 ] && [ $i -lt 300 ]; do
+  sleep 1; i=$((i + 1))
+  size=$(wc -c < candump.log)
+  if [ "$size" -eq "$prev" ]; then still=$((still + 1)); else still=0; fi
+  prev=$size
+done
+step "candump drained after ${i} s"
 kill -INT $candump_pid 2>/dev/null; wait $candump_pid 2>/dev/null
 "$py" "$root/scripts/vcan_check.py" "$out" > check.log 2>&1
 code=$?
