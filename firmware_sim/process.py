@@ -65,6 +65,7 @@ class Simulator:
         self.outbox: list = []  # frame records (id, flags, dlc, data) to send at the end of the step
         self._send_records = getattr(bus, "send_records", None)
         self._injecting = False  # send errors injected into the bus now
+        self._later: list = []  # (boards' time [s], message) of frames that came after the tick computed
         self.warnings: list[str] = []  # what the real-time set-up could not do
 
     # -- frames ------------------------------------------------------------------
@@ -155,17 +156,26 @@ class Simulator:
 
     # -- the loop -----------------------------------------------------------------
 
-    def _take_frames(self, now_s: float, reached_s: float) -> float:
+    def _take_frames(self, now_s: float, reached_s: float, end_s: float) -> float:
         """Real time: the frames that came since the last look, each taken at the moment it reached
         the boards (its bus timestamp, on the boards' clock; ``now_s`` is that clock's time now),
         with the plant advanced to that moment first: a torque acts from when it arrived, as a real
         board's current loop (8 kHz) applies it, not from the tick before it nor the tick after, so
         the delay from an estimate to its torque costs the tracking what it costs a real robot. One
         that came after the plant's time ``reached_s`` (in the last PREPARE_S before a tick) acts
-        from it. Returns the plant's time then [s]."""
+        from it. One that came after the tick being computed, ``end_s`` (this process woke late:
+        the machine stalled it), waits for the step it came in, so that the tick's estimates show
+        only what had reached the boards by then. Returns the plant's time then [s]."""
         wall = time.time()  # bus timestamps are wall-clock time (python-can's, localcan's)
+        arrivals = self._later
         while (msg := self.bus.recv(0.0)) is not None:
-            at = min(now_s, max(reached_s, now_s - (wall - msg.timestamp)))
+            arrivals.append((min(now_s, now_s - (wall - msg.timestamp)), msg))
+        self._later = []
+        for at, msg in arrivals:  # in bus order: the ones kept from a step before come first
+            if at > end_s:
+                self._later.append((at, msg))
+                continue
+            at = max(reached_s, at)
             if at - reached_s > SPLIT_S:
                 self.electrics.advance_plant(self.boards, self.plant, at - reached_s, at)
                 reached_s = at
@@ -216,8 +226,8 @@ class Simulator:
                 release = None
             else:  # on the boards' own time: tick * step at the release (the drift is the host's view of it)
                 release = clock.deadline(tick) + PREPARE_S
-                now_s = tick * step - max(0.0, release - time.monotonic())  # the wake-up may be late
-                reached = self._take_frames(now_s, simulated * step)
+                now_s = tick * step - (release - time.monotonic())  # past the tick if the wake-up was late
+                reached = self._take_frames(now_s, simulated * step, tick * step)
                 target = tick
             self._advance(simulated, target, step, reached, report_at_once=lockstep, release=release)
             simulated = target

@@ -212,7 +212,7 @@ def _wheel_speed_after_a_torque_that_came(age_s: float) -> tuple[float, float]:
     frame_id, data = cs.encode(node, cs.SetInputTorque(0.5))
     bus.inbox.append(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False,
                                  timestamp=time.time() - age_s))
-    reached = sim._take_frames(0.001, 0.0)
+    reached = sim._take_frames(0.001, 0.0, 0.001)
     sim._advance(0, 1, 0.001, reached, report_at_once=False)
     return reached, abs(sim.plant.wheel_speeds()[sim.wheel_of[node]])
 
@@ -225,3 +225,24 @@ def test_a_torque_acts_from_when_it_reached_the_board():
     late_at, late = _wheel_speed_after_a_torque_that_came(0.0001)
     assert early_at == pytest.approx(0.0001, abs=5e-5) and late_at == pytest.approx(0.0009, abs=5e-5)
     assert late > 0 and early / late == pytest.approx(9.0, rel=0.25)
+
+
+def test_a_torque_that_came_after_the_tick_being_computed_acts_in_its_own_step():
+    """Real time, woken 2 ms late (the machine stalled the simulator): the late tick's estimate shows
+    only what had reached the board by that tick; a torque that came 1.5 ms after it is kept and
+    acts in the step it came in, from its arrival, as long as one that came 0.5 ms before a tick."""
+    sim, bus = _armed_simulator()
+    node = sim.node_ids[0]
+    wheel = sim.wheel_of[node]
+    frame_id, data = cs.encode(node, cs.SetInputTorque(0.5))
+    bus.inbox.append(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False,
+                                 timestamp=time.time() - 0.0005))
+    reached = sim._take_frames(0.003, 0.0, 0.001)  # the boards' clock at 3 ms; computing tick 1
+    sim._advance(0, 1, 0.001, reached, report_at_once=False)
+    assert reached == 0.0 and sim.plant.wheel_speeds()[wheel] == 0.0 and len(sim._later) == 1
+    reached = sim._take_frames(0.0031, 0.001, 0.003)  # the next tick computed: 3 (the late one skipped 2)
+    assert reached == pytest.approx(0.0025, abs=5e-5) and sim._later == []
+    sim._advance(1, 3, 0.001, reached, report_at_once=False)
+    _, half_a_millisecond = _wheel_speed_after_a_torque_that_came(0.0005)
+    assert abs(sim.plant.wheel_speeds()[wheel]) == pytest.approx(half_a_millisecond, rel=0.1)
+
