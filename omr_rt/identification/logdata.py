@@ -19,9 +19,10 @@ time, by counting [boards] encoder periods (:func:`sample_clock`), since the
 bus stamps add a varying reception delay. A torque is in force, in lockstep,
 from the sample before it was sent (by stamp order): the step the boards take
 next; in real time from its arrival, as a board (and firmware-sim) applies it:
-that sample's time plus the torque's stamp's lead on the sample's stamp (both
-bus stamps, on one clock). A constant delay beyond that is what the fit's delay
-column estimates (:mod:`.regressor`).
+the time of the sample before it plus the torque's stamp's lead on that
+sample's tick, on the bus stamps' clock (:func:`tick_stamps`: the stamps'
+lower edge, since a stalled sender's stamps come late). A constant delay beyond
+that is what the fit's delay column estimates (:mod:`.regressor`).
 
 The stored config gives the geometry ([robot] r, L, wheel angles), the bus setup
 and the start pose; never [plant], which a real robot does not have. What a fit
@@ -145,13 +146,30 @@ def read_run(path: str | Path) -> RunData:
     # loop applies it: the sample before it plus its stamp's lead on that sample's (at most a period)
     torque_stamps = [np.array([s for s, _ in t]) for t in torques]
     torque_times = []
+    ticks_at = stamps if lockstep else tick_stamps(stamps, times)
     for sent in torque_stamps:
-        before = np.clip(np.searchsorted(stamps, sent, side="right") - 1, 0, None)
-        arrived = 0.0 if lockstep else np.clip(sent - stamps[before], 0.0, period)
-        torque_times.append(np.where(sent < stamps[0], times[0] - 1.0, times[before] + arrived))
+        before = np.clip(np.searchsorted(ticks_at, sent, side="right") - 1, 0, None)
+        arrived = 0.0 if lockstep else np.clip(sent - ticks_at[before], 0.0, period)
+        torque_times.append(np.where(sent < ticks_at[0], times[0] - 1.0, times[before] + arrived))
     torque_values = [u.wheel_torque(np.array([v for _, v in t])) for u, t in zip(units, torques)]
     return RunData(str(log.path), config, info, lockstep, times, angles, speeds, torque_times, torque_values,
                    period, stamps, torque_stamps)
+
+
+def tick_stamps(stamps: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Real time: the moments the boards sampled, on the bus stamps' clock [s] (N,). A sample
+    reaches the bus its board's tick after, by a delay that is never negative: tens of
+    microseconds mostly, milliseconds where the sender stalled. So the ticks lie on the lower edge
+    of the stamps against the boards' time ``times``: a line (the boards' clock drifts against
+    the host's) fitted to the stamps of the samples that were not late, moved down to their 2nd
+    percentile."""
+    elapsed = times - times[0]
+    slope, offset = np.polyfit(elapsed, stamps, 1)
+    lag = stamps - (offset + slope * elapsed)
+    on_time = lag <= np.median(lag)
+    slope, offset = np.polyfit(elapsed[on_time], stamps[on_time], 1)
+    line = offset + slope * elapsed
+    return line + np.percentile(stamps - line, 2)
 
 
 def lockstep_clock(ticks_before: np.ndarray, ticks: np.ndarray, step_s: float) -> np.ndarray:
