@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass
 
 from ..canbus.budget import WARN_LOAD
 from ..canbus.odrive_enums import error_names
+from .limits import levels, past
 
 MIN_FIRMWARE = (0, 6, 0)
 PROTOCOL_VERSION = 2  # CANSimple of firmware 0.6.x reports 2 in Get_Version
@@ -129,20 +130,15 @@ def heartbeat_period(node: int, measured_s: float | None, expected_s: float, tim
 def telemetry(node: int, board, safety) -> list[Line]:
     """Bus voltage and temperatures now against the [safety] levels: a stop level refuses to arm."""
     lines = []
-    for check, value, warn, stop, below, unit in (
-            ("bus voltage", board.bus_voltage_v, safety.bus_voltage_warn_v, safety.bus_voltage_stop_v, True, "V"),
-            ("FET temperature", board.fet_temperature_c, safety.fet_temperature_warn_c, safety.fet_temperature_stop_c,
-             False, "deg C"),
-            ("motor temperature", board.motor_temperature_c, safety.motor_temperature_warn_c,
-             safety.motor_temperature_stop_c, False, "deg C")):
+    # not the torque shortfall (the last): no torque is commanded before arming
+    for check, _, value, warn, stop, below, unit, _, _ in levels(board, safety)[:-1]:
         if not math.isfinite(value):
             lines.append(Line(node, check, "not reported", "warn", "no answer to its Get_* request"))
             continue
         text = f"{value:.1f} {unit}"
-        past = (lambda limit: limit and (value < limit if below else value > limit))
-        if past(stop):
+        if past(value, stop, below):
             lines.append(Line(node, check, text, "refuse", f"past the [safety] stop level {stop:g} {unit}"))
-        elif past(warn):
+        elif past(value, warn, below):
             lines.append(Line(node, check, text, "warn", f"past the [safety] warning level {warn:g} {unit}"))
         else:
             lines.append(Line(node, check, text, "ok"))

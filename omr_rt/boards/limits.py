@@ -13,9 +13,45 @@ cross it again later. Pure bookkeeping.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 from ..canbus import cansimple as cs
 
 SAMPLES_IN_A_ROW = 2
+
+
+class Level(NamedTuple):
+    """A telemetry quantity of a board against its [safety] levels (0: a level not set)."""
+
+    quantity: str
+    message: type  # the CANSimple message that reports it
+    value: float
+    warn: float
+    stop: float
+    below: bool  # a lower limit (the bus voltage), else an upper one
+    unit: str
+    key: str  # the [safety] key, with {} for warn or stop
+    needed: int  # samples in a row past a level before it counts as crossed
+
+
+def levels(board, safety) -> tuple[Level, ...]:
+    """Every limited quantity of ``board`` (its last report) now. The torque shortfall comes last:
+    it means something only while torques are commanded, so the pre-flight leaves it out."""
+    s = safety
+    shortfall = abs(board.torque_target_nm - board.torque_estimate_nm)
+    return (Level("bus voltage", cs.BusVoltageCurrent, board.bus_voltage_v, s.bus_voltage_warn_v, s.bus_voltage_stop_v,
+                  True, "V", "bus_voltage_{}_v", SAMPLES_IN_A_ROW),
+            Level("FET temperature", cs.GetTemperature, board.fet_temperature_c, s.fet_temperature_warn_c,
+                  s.fet_temperature_stop_c, False, "deg C", "fet_temperature_{}_c", SAMPLES_IN_A_ROW),
+            Level("motor temperature", cs.GetTemperature, board.motor_temperature_c, s.motor_temperature_warn_c,
+                  s.motor_temperature_stop_c, False, "deg C", "motor_temperature_{}_c", SAMPLES_IN_A_ROW),
+            Level("torque shortfall", cs.GetTorques, shortfall, s.torque_shortfall_warn_nm, s.torque_shortfall_stop_nm,
+                  False, "N m", "torque_shortfall_{}_nm", s.torque_shortfall_samples))
+
+
+def past(value: float, limit: float, below: bool) -> bool:
+    """Beyond ``limit`` (0: no limit): under it for a lower limit, over it for an upper one."""
+    return bool(limit) and (value < limit if below else value > limit)
 
 
 class BoardLimits:
@@ -24,29 +60,16 @@ class BoardLimits:
         self.raised: set = set()  # (node, quantity, level) crossed and not yet back inside
         self.rows: dict = {}  # (node, quantity) -> (samples seen, in a row past warn, in a row past stop)
 
-    def _quantities(self, board):
-        """(quantity, message, value, warn, stop, below, unit, config key, samples needed in a row)."""
-        s = self.s
-        shortfall = abs(board.torque_target_nm - board.torque_estimate_nm)
-        return (("bus voltage", cs.BusVoltageCurrent, board.bus_voltage_v, s.bus_voltage_warn_v, s.bus_voltage_stop_v,
-                 True, "V", "bus_voltage_{}_v", SAMPLES_IN_A_ROW),
-                ("FET temperature", cs.GetTemperature, board.fet_temperature_c, s.fet_temperature_warn_c,
-                 s.fet_temperature_stop_c, False, "deg C", "fet_temperature_{}_c", SAMPLES_IN_A_ROW),
-                ("motor temperature", cs.GetTemperature, board.motor_temperature_c, s.motor_temperature_warn_c,
-                 s.motor_temperature_stop_c, False, "deg C", "motor_temperature_{}_c", SAMPLES_IN_A_ROW),
-                ("torque shortfall", cs.GetTorques, shortfall, s.torque_shortfall_warn_nm, s.torque_shortfall_stop_nm,
-                 False, "N m", "torque_shortfall_{}_nm", s.torque_shortfall_samples))
-
     def check(self, reports) -> list[tuple[str, str]]:
         out = []
         for board in reports:
-            for quantity, kind, value, warn, stop, below, unit, key, needed in self._quantities(board):
+            for quantity, kind, value, warn, stop, below, unit, key, needed in levels(board, self.s):
                 samples = board.samples.get(kind, 0)
                 seen, past_warn, past_stop = self.rows.get((board.node_id, quantity), (0, 0, 0))
                 if samples == seen:
                     continue
-                past_warn = past_warn + 1 if warn and (value < warn if below else value > warn) else 0
-                past_stop = past_stop + 1 if stop and (value < stop if below else value > stop) else 0
+                past_warn = past_warn + 1 if past(value, warn, below) else 0
+                past_stop = past_stop + 1 if past(value, stop, below) else 0
                 self.rows[(board.node_id, quantity)] = (samples, past_warn, past_stop)
                 for level, count, limit, suffix in (("warning", past_warn, warn, "warn"), ("stop", past_stop, stop, "stop")):
                     tag = (board.node_id, quantity, level)
