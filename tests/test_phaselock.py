@@ -38,10 +38,12 @@ class Stream:
         return arrival
 
 
-def run(stream, ticks, jump_at=None, jump_s=0.0):
-    """The loop as it uses the clock: wait, the tick's work (40 us), advance. Per tick: (deadline, age)."""
+def run(stream, ticks, jump_at=None, jump_s=0.0, acquire=False):
+    """The loop as it uses the clock: wait, the tick's work (40 us), advance. Per tick: (deadline, age).
+    ``acquire``: the clock is told when the last estimate before its start came."""
     clock = PhaseLockedClock(T, stream.arrival, guard_s=GUARD, monotonic=lambda: stream.now,
-                             sleep=lambda until: setattr(stream, "now", max(stream.now, until)))
+                             sleep=lambda until: setattr(stream, "now", max(stream.now, until)),
+                             last_arrival=(lambda: stream.newest()[0]) if acquire else None)
     clock.start()
     out, tick = [], 0
     while tick < ticks:
@@ -60,6 +62,18 @@ def test_it_locks_from_any_phase_and_the_data_is_guard_old(phase_ms):
     ticks, clock = run(Stream(phase_ms * 1e-3 + 10.0), 500)
     ages = [age for _, age, _ in ticks[200:]]
     assert clock.locked and max(abs(a - GUARD) for a in ages) < 2e-6
+
+
+@pytest.mark.parametrize("phase_ms", [0.1, 0.5, 0.9, 0.0, 0.97])
+def test_told_the_last_estimate_before_it_starts_it_is_locked_from_the_first_tick(phase_ms):
+    """A run starts after arming, when estimates have come for a while: the first deadline is placed
+    guard after their phase, no more than a period after the start (the filter alone needs a few
+    dozen ticks, computing on data up to a period old meanwhile)."""
+    stream = Stream(phase_ms * 1e-3 + 10.0)
+    stream.now = 10.0123  # the last estimate before the start came up to a period ago
+    ticks, _ = run(stream, 50, acquire=True)
+    assert all(abs(age - GUARD) < 1e-9 for _, age, _ in ticks)
+    assert 10.0123 <= ticks[0][0] < 10.0123 + T
 
 
 def test_it_follows_a_drifting_board():

@@ -125,8 +125,12 @@ class ArmingCycle:
         if d.tick == "phase_locked":
             fresh = _NewEstimates(hw)
 
-            def arrival():  # the last node's newest estimate, from bus time to the monotonic clock
-                return hw.newest_estimates() - (time.time() - time.monotonic()) if fresh() else None
+            def newest():  # the last node's newest estimate, from bus time to the monotonic clock
+                stamp = hw.newest_estimates()
+                return stamp - (time.time() - time.monotonic()) if stamp > 0 else None
+
+            def arrival():
+                return newest() if fresh() else None
 
             def said(locked: bool) -> None:
                 daemon.event("info" if locked else "warning", "tick",
@@ -135,7 +139,8 @@ class ArmingCycle:
                              "the boards' estimates have no stable phase: ticking at a fixed period")
 
             return PhaseLockedClock(daemon.period, arrival, guard_s=d.phase_guard_s, spin_s=d.spin_s, poll=hw.read,
-                                    stop=daemon.stop_now, on_lock=said, fresh=fresh.ready, max_wait_s=d.phase_wait_s)
+                                    stop=daemon.stop_now, on_lock=said, fresh=fresh.ready, max_wait_s=d.phase_wait_s,
+                                    last_arrival=newest)
         return RealtimeClock(daemon.period, d.spin_s, poll=hw.read, stop=daemon.stop_now, align=True)
 
     def _safe_stop(self, kind: str, estop: bool, after: str) -> str:

@@ -43,9 +43,10 @@ class PhaseLockedClock(RealtimeClock):
                  spin_s: float = 0.0, poll=None, monotonic: Callable[[], float] = time.monotonic,
                  sleep: Callable[[float], None] = sleep_until, stop: Callable[[], bool] = lambda: False,
                  on_lock: Callable[[bool], None] | None = None, fresh: Callable[[], bool] | None = None,
-                 max_wait_s: float = 0.0):
+                 max_wait_s: float = 0.0, last_arrival: Callable[[], float | None] | None = None):
         super().__init__(period_s, spin_s, poll, monotonic, sleep, stop, align=False)
         self.arrival = arrival
+        self.last_arrival = last_arrival
         self.fresh, self.max_wait_s = fresh, max_wait_s
         self.waits = 0  # ticks that waited past their deadline for a late estimate
         self._waited = 0.0  # how long this tick waited [s]
@@ -59,6 +60,18 @@ class PhaseLockedClock(RealtimeClock):
         self._last_error: float | None = None
         self._change_square = 0.0  # mean square of the error's change from one tick to the next [s^2]
         self._weight = min(1.0, period_s)  # per tick: a time constant of one second
+
+    def start(self) -> None:
+        """As a fixed clock, then a first acquisition: where an estimate has come before the start
+        (``last_arrival()``: its time on the monotonic clock, e.g. while arming), the first
+        deadline moves forward, by less than a period, to ``guard_s`` after that estimate's phase.
+        Otherwise the filter's steps (``max_step`` a tick) took a few dozen ticks to get there, and
+        the first ticks of a run computed on data up to a period old."""
+        super().start()
+        last = self.last_arrival() if self.last_arrival is not None else None
+        if last is not None and math.isfinite(last):
+            first = self.origin + self.phase_s
+            self.phase_s += (last + self.guard_s - first) % self.period_s
 
     def wait(self, tick: int) -> bool:
         if not super().wait(tick):
