@@ -13,7 +13,7 @@ from omr_rt.control.model import RobotModel
 from omr_rt.errors import IdentificationError
 from omr_rt.identification.filtering import filter_decimate, hann, overlap_factor
 from omr_rt.identification.leastsquares import robust_solve, solve, student_t_975
-from omr_rt.identification.logdata import sample_clock, tick_stamps
+from omr_rt.identification.logdata import TICK_WINDOW, sample_clock, tick_stamps
 from omr_rt.identification.regressor import (PARAMETERS, Geometry, held_torque, interval_rows, parameter_label,
                                              torque_impulse)
 
@@ -115,10 +115,12 @@ def test_robust_solve_leaves_out_the_windows_an_event_hit():
     assert robust.rows == 591
 
 
-def test_tick_stamps_find_the_boards_ticks_under_late_stamps_and_drift():
+def test_tick_stamps_find_the_boards_ticks_under_late_stamps_drift_and_a_miscount():
     """Stamps are the ticks (a clock 100 ppm fast against the host's) plus a delay that is never
-    negative: 5-60 us mostly, milliseconds for 2 % of the samples (a stalled sender). The ticks are
-    found within the delay's floor, however late the stamps that stood in for them came."""
+    negative: 5-60 us mostly, milliseconds for 2 % of the samples (a stalled sender). Over the last
+    2 % the boards' times were miscounted by three periods (a stall at a standstill). The ticks are
+    found within the delay's floor, however late the stamps that stood in for them came, except
+    within half a window of the miscount."""
     rng = np.random.default_rng(4)
     period = 1e-3
     times = np.arange(20_000) * period
@@ -126,10 +128,16 @@ def test_tick_stamps_find_the_boards_ticks_under_late_stamps_and_drift():
     delay = rng.uniform(5e-6, 6e-5, size=len(times))
     stalled = rng.choice(len(times), size=400, replace=False)
     delay[stalled] += rng.uniform(5e-4, 3e-3, size=400)
-    found = tick_stamps(ticks + delay, times)
-    # every tick, the stalled samples' too, within the delay's floor (5 us) and the 2nd percentile's share;
-    # the stamps themselves are 32 us late on average, and 0.5-3 ms at the stalls
-    assert np.abs(found - ticks).max() < 1.5e-5
+    counted = times.copy()
+    counted[19_600:] += 3 * period
+    found = tick_stamps(ticks + delay, counted)
+    # within 20 us: the delay's floor (5 us), the 5th percentile's share of its spread (3 us), the
+    # drift over half a window (5 us), more at the ends, where the window is one-sided; the stamps
+    # themselves are 32 us late on average and 0.5-3 ms at the stalls, and one line through all of
+    # them, shifted by the miscount, is 2 ms off
+    error = np.abs(found - ticks)
+    near = np.abs(np.arange(len(times)) - 19_600) <= TICK_WINDOW // 2
+    assert error[~near].max() < 2e-5 and near.sum() == TICK_WINDOW
 
 
 def test_sample_clock_counts_whole_periods_through_late_stamps_and_stalls():

@@ -156,20 +156,23 @@ def read_run(path: str | Path) -> RunData:
                    period, stamps, torque_stamps)
 
 
+TICK_WINDOW = 101  # samples (0.1 s at 1 kHz) over which tick_stamps takes the stamps' lower edge
+
+
 def tick_stamps(stamps: np.ndarray, times: np.ndarray) -> np.ndarray:
     """Real time: the moments the boards sampled, on the bus stamps' clock [s] (N,). A sample
     reaches the bus its board's tick after, by a delay that is never negative: tens of
     microseconds mostly, milliseconds where the sender stalled. So the ticks lie on the lower edge
-    of the stamps against the boards' time ``times``: a line (the boards' clock drifts against
-    the host's) fitted to the stamps of the samples that were not late, moved down to their 2nd
-    percentile."""
-    elapsed = times - times[0]
-    slope, offset = np.polyfit(elapsed, stamps, 1)
-    lag = stamps - (offset + slope * elapsed)
-    on_time = lag <= np.median(lag)
-    slope, offset = np.polyfit(elapsed[on_time], stamps[on_time], 1)
-    line = offset + slope * elapsed
-    return line + np.percentile(stamps - line, 2)
+    of the stamps against the boards' time ``times``: per sample, the 5th percentile of stamp minus
+    time over the :data:`TICK_WINDOW` samples around it. Local, so that the boards' drift against
+    the host's clock, and a stretch where ``times`` miscounted the periods (a stall at a standstill),
+    move the edge only where they are."""
+    lag = stamps - times
+    half = TICK_WINDOW // 2
+    if len(lag) <= TICK_WINDOW:
+        return times + np.percentile(lag, 5)
+    windows = np.lib.stride_tricks.sliding_window_view(np.pad(lag, half, mode="reflect"), TICK_WINDOW)
+    return times + np.percentile(windows, 5, axis=1)
 
 
 def lockstep_clock(ticks_before: np.ndarray, ticks: np.ndarray, step_s: float) -> np.ndarray:
