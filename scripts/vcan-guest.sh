@@ -1,6 +1,8 @@
 #!/bin/sh
 # Inside the VM (or on a host with SocketCAN): the simulator and the daemon over
-# socketcan on vcan0 in lockstep, candump beside them, then the check; then the
+# socketcan on vcan0 in lockstep, running the paper's daisy from its initial error
+# (as the demo does; a holding daemon would make the check's bounds and convergence
+# empty), candump beside them, then the check; then the
 # bus contract suite (tests/test_back2back.py) on socketcan. Both decide the result.
 #   scripts/vcan-guest.sh OUT_DIR PROJECT_DIR
 set -u
@@ -19,7 +21,9 @@ interface = "socketcan"
 channel = "vcan0"
 [trajectory]
 duration_s = 25.0
+approach = "none"
 [daemon]
+on_start = "trajectory"
 startup_timeout_s = 300.0
 arming_timeout_s = 120.0
 lockstep_timeout_s = 60.0
