@@ -17,9 +17,9 @@ from dataclasses import dataclass, field, fields
 from ..canbus import cansimple as cs
 
 NAN = math.nan
-# what an ODrive board can report at all, per message (its two values): beyond is a corrupt frame
 # each telemetry message's two fields, named as BoardTelemetry's (once, not per frame: read() takes them)
 _FIELDS = {cls: tuple(f.name for f in fields(cls)) for cls in cs.TELEMETRY}
+# what an ODrive board can report at all, per message (its two values): beyond is a corrupt frame
 PLAUSIBLE = {cs.BusVoltageCurrent: ((0.0, 100.0), (-500.0, 500.0)), cs.GetTemperature: ((-60.0, 250.0), (-60.0, 250.0)),
              cs.GetIq: ((-1000.0, 1000.0), (-1000.0, 1000.0)), cs.GetTorques: ((-1000.0, 1000.0), (-1000.0, 1000.0)),
              cs.GetPowers: ((-1e5, 1e5), (-1e5, 1e5))}

@@ -153,7 +153,6 @@ def write_records(writer: LogWriter, records) -> None:
         writers[rec[0]](writer, rec)
 
 
-
 def logger_main(sock: socket.socket, files_args: tuple, loop_cpus=(), tee: Tee | None = None) -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
