@@ -313,6 +313,9 @@ def test_a_blocked_receiver_is_woken_by_the_sender_not_by_its_poll_bound(channel
             deadline = time.monotonic() + 10.0
             while _members_waiting(ring) == 0 and time.monotonic() < deadline:
                 time.sleep(0.001)
+            # rx sets its flag, looks once more, then sleeps: a frame sent between the two is found by
+            # the look and needs no wake-up. Let it reach the sleep (it would wait 20 s there)
+            time.sleep(0.2)
             assert _members_waiting(ring) == 1  # rx waits now
             start = time.monotonic()
             tx.send(can.Message(arbitration_id=0x40 + k, data=b"", is_extended_id=False))
